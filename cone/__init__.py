@@ -1,1 +1,8 @@
-"""cone package."""
+"""The penetrometer: geometry, motion and reaction measurements (no simulation objects; vcc builds the walls)."""
+
+from .geometry import Penetrometer
+from .measure import (SteadyState, friction_ratio, inertial_number, moving_average, sector_factor, sleeve_friction,
+                      steady_state, tip_resistance)
+
+__all__ = ["Penetrometer", "SteadyState", "friction_ratio", "inertial_number", "moving_average", "sector_factor",
+           "sleeve_friction", "steady_state", "tip_resistance"]

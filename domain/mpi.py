@@ -24,7 +24,7 @@ from .ghosts import copy_rows, pack_xvw, refresh_ghosts, unpack_xvw, wrap
 from .rcb import box_box_distance_sq, build_rcb, check_thickness, point_box_distance_sq
 
 # fields that travel with a migrating particle (wall history is appended separately)
-MIGRATE_FIELDS = ("gid", "x", "v", "w", "radius", "mass", "inertia", "mu_r", "psi", "zone", "x0")
+MIGRATE_FIELDS = ("gid", "x", "v", "w", "radius", "mass", "inertia", "mu_r", "psi", "zone", "x0", "rotation")
 GHOST_FIELDS = ("gid", "radius", "mass", "inertia", "mu_r", "psi", "zone")
 
 

@@ -70,10 +70,14 @@ PARTICLE_FIELDS = {
     "psi": ((), np.float64, "1"),
     "zone": ((), np.int32, "1"),
     "x0": ((3,), np.float64, "m"),
+    "rotation": ((3,), np.float64, "rad"),
     "f_int": ((3,), np.int64, "force quantum of the particle (see vcc/forces.py)"),
     "t_int": ((3,), np.int64, "torque quantum of the particle (force quantum x radius)"),
 }
 WALL_HISTORY = {"wall_ht": "m", "wall_hr": "N m"}
+# datasets added after version 1 files were first written: absent means zero
+OPTIONAL_DATASETS = {"particles/rotation": ((3,), np.float64)}
+WALL_CLASSES = ("PlaneWall", "CylinderWall", "ConeTipWall", "ShaftWall")
 CONTACT_FIELDS = {"key": ((), np.int64, "1: (gid_lo << 32) | gid_hi"), "ht": ((3,), np.float64, "m"),
                   "hr": ((3,), np.float64, "N m")}
 
@@ -126,20 +130,25 @@ def _digest(datasets: dict) -> str:
 
 
 def _wall_record(wall) -> dict:
-    from .walls import CylinderWall, PlaneWall
+    from .walls import ConeTipWall, CylinderWall, PlaneWall, ShaftWall
     rec = {"class": type(wall).__name__, "name": wall.name,
            "velocity": np.asarray(wall.velocity, float), "normal_speed": float(wall.normal_speed),
            "friction": np.nan if wall.friction is None else float(wall.friction),
            "has_friction": wall.friction is not None, "point": np.asarray(wall.point, float)}
     if isinstance(wall, PlaneWall):
         rec["normal"] = np.asarray(wall.normal, float)
-    elif isinstance(wall, CylinderWall):
+        rec["hole_radius"] = float(wall.hole_radius)
+    elif isinstance(wall, (CylinderWall, ShaftWall)):
         rec["axis"] = np.asarray(wall.axis, float)
         rec["radius"] = float(wall.radius)
         rec["span"] = np.asarray(wall.span, float)
+    elif isinstance(wall, ConeTipWall):
+        rec["axis"] = np.asarray(wall.axis, float)
+        rec["radius"] = float(wall.radius)
+        rec["half_angle"] = float(wall.half_angle)
     else:
         raise TypeError(f"a checkpoint cannot save a wall of class {type(wall).__name__}: "
-                        "only PlaneWall and CylinderWall")
+                        f"only {', '.join(WALL_CLASSES)}")
     r = wall.reading
     if r is not None:
         rec["reading_force"] = np.asarray(r.force, float)
@@ -323,7 +332,7 @@ class Checkpoint:
     def make_walls(self):
         """Walls of the saved classes and state. Controllers are code: a checkpoint of walls that had one
         is refused here (give restart() the walls, or a walls factory)."""
-        from .walls import CylinderWall, PlaneWall
+        from .walls import ConeTipWall, CylinderWall, PlaneWall, ShaftWall
         out = []
         for rec in self.walls:
             if rec["has_controller"]:
@@ -333,10 +342,15 @@ class Checkpoint:
             common = dict(name=rec["name"], velocity=tuple(rec["velocity"]),
                           friction=float(rec["friction"]) if rec["has_friction"] else None)
             if rec["class"] == "PlaneWall":
-                w = PlaneWall(point=rec["point"], normal=rec["normal"], **common)
+                w = PlaneWall(point=rec["point"], normal=rec["normal"],
+                              hole_radius=float(rec.get("hole_radius", 0.0)), **common)
+            elif rec["class"] == "ConeTipWall":
+                w = ConeTipWall(point=rec["point"], axis=rec["axis"], radius=float(rec["radius"]),
+                                half_angle=float(rec["half_angle"]), **common)
             else:
-                w = CylinderWall(point=rec["point"], axis=rec["axis"], radius=float(rec["radius"]),
-                                 span=tuple(rec["span"].tolist()), **common)
+                cls = CylinderWall if rec["class"] == "CylinderWall" else ShaftWall
+                w = cls(point=rec["point"], axis=rec["axis"], radius=float(rec["radius"]),
+                        span=tuple(rec["span"].tolist()), **common)
             out.append(w)
         return out
 
@@ -388,6 +402,9 @@ def _read_open(path: str, f) -> Checkpoint:
         names = list(table) + (list(WALL_HISTORY) if group == "particles" else [])
         for name in names:
             key = f"{group}/{name}"
+            if key not in f and key in OPTIONAL_DATASETS:
+                datasets[key] = np.zeros((length,) + OPTIONAL_DATASETS[key][0], OPTIONAL_DATASETS[key][1])
+                continue
             if key not in f:
                 raise _refuse(path, f"dataset {key} is missing")
             data = f[key][()]
@@ -420,7 +437,7 @@ def _read_open(path: str, f) -> Checkpoint:
             rec[key] = value
         rec["has_friction"] = bool(rec["has_friction"])
         rec["has_controller"] = bool(rec.get("has_controller", False))
-        if rec["class"] not in ("PlaneWall", "CylinderWall"):
+        if rec["class"] not in WALL_CLASSES:
             raise _refuse(path, f"wall {k} has unknown class {rec['class']!r}")
         walls.append(rec)
     box = None
@@ -574,10 +591,14 @@ def _restore_wall(wall, rec: dict, path: str) -> None:
     wall.friction = float(rec["friction"]) if rec["has_friction"] else None
     if rec["class"] == "PlaneWall":
         wall.normal = np.array(rec["normal"], float)
+        wall.hole_radius = float(rec.get("hole_radius", 0.0))
     else:
         wall.axis = np.array(rec["axis"], float)
         wall.radius = float(rec["radius"])
-        wall.span = tuple(float(v) for v in rec["span"])
+        if "half_angle" in rec:
+            wall.half_angle = float(rec["half_angle"])
+        if "span" in rec:
+            wall.span = tuple(float(v) for v in rec["span"])
     if "controller_state" in rec:
         c = wall.controller
         if c is None or not callable(getattr(c, "set_state", None)):

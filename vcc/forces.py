@@ -121,11 +121,13 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, gid,
 
 
 # wall kinds in the packed wall table
-WALL_PLANE = 0
-WALL_CYLINDER = 1
+WALL_PLANE = 0        # particles on the side of the normal; W_RADIUS > 0: a circular opening around the point
+WALL_CYLINDER = 1     # particles inside
+WALL_CONE = 2         # outside of a cone tip: apex at the point, axis from the apex into the body
+WALL_SHAFT = 3        # outside of a cylinder (the penetrometer's sleeve and shaft)
 # columns of the wall table (float64 rows)
-W_KIND, W_PX, W_PY, W_PZ, W_NX, W_NY, W_NZ, W_RADIUS, W_VX, W_VY, W_VZ, W_VR, W_AMIN, W_AMAX = range(14)
-W_SIZE = 14
+W_KIND, W_PX, W_PY, W_PZ, W_NX, W_NY, W_NZ, W_RADIUS, W_VX, W_VY, W_VZ, W_VR, W_AMIN, W_AMAX, W_ANGLE = range(15)
+W_SIZE = 15
 
 
 @njit(cache=True, error_model="numpy")
@@ -150,9 +152,19 @@ def wall_forces(n_local, x, v, w, radius, mass, mu_r, walls, wall_params, wall_h
                 ax = walls[wi, W_NX]
                 ay = walls[wi, W_NY]
                 az = walls[wi, W_NZ]
-                gap = (x[i, 0] - walls[wi, W_PX]) * ax + (x[i, 1] - walls[wi, W_PY]) * ay \
-                    + (x[i, 2] - walls[wi, W_PZ]) * az
+                rx = x[i, 0] - walls[wi, W_PX]
+                ry = x[i, 1] - walls[wi, W_PY]
+                rz = x[i, 2] - walls[wi, W_PZ]
+                gap = rx * ax + ry * ay + rz * az
                 overlap = ri - gap
+                hole = walls[wi, W_RADIUS]
+                if hole > 0.0:
+                    # the opening the penetrometer passes through: particles centred over it are the cone's
+                    px = rx - gap * ax
+                    py = ry - gap * ay
+                    pz = rz - gap * az
+                    if px * px + py * py + pz * pz < hole * hole:
+                        overlap = 0.0
                 nx = -ax
                 ny = -ay
                 nz = -az
@@ -171,23 +183,80 @@ def wall_forces(n_local, x, v, w, radius, mass, mu_r, walls, wall_params, wall_h
                 ry -= ra * ey
                 rz -= ra * ez
                 rho = math.sqrt(rx * rx + ry * ry + rz * rz)
-                overlap = ri - (walls[wi, W_RADIUS] - rho)
-                # a cylinder segment (a ring of the lateral wall) touches particles whose centre lies in
-                # its axial span [W_AMIN, W_AMAX) measured along the axis from its point
-                if ra < walls[wi, W_AMIN] or ra >= walls[wi, W_AMAX]:
-                    overlap = 0.0
                 if rho > 0.0:
-                    nx = rx / rho
-                    ny = ry / rho
-                    nz = rz / rho
+                    ux = rx / rho
+                    uy = ry / rho
+                    uz = rz / rho
                 else:
-                    nx = 1.0
-                    ny = 0.0
-                    nz = 0.0
-                vr = walls[wi, W_VR]
-                wvx = walls[wi, W_VX] + vr * nx
-                wvy = walls[wi, W_VY] + vr * ny
-                wvz = walls[wi, W_VZ] + vr * nz
+                    ux = 1.0
+                    uy = 0.0
+                    uz = 0.0
+                big_r = walls[wi, W_RADIUS]
+                wvx = walls[wi, W_VX]
+                wvy = walls[wi, W_VY]
+                wvz = walls[wi, W_VZ]
+                if kind == WALL_CYLINDER:
+                    overlap = ri - (big_r - rho)
+                    # a cylinder segment (a ring of the lateral wall) touches particles whose centre lies in
+                    # its axial span [W_AMIN, W_AMAX) measured along the axis from its point
+                    if ra < walls[wi, W_AMIN] or ra >= walls[wi, W_AMAX]:
+                        overlap = 0.0
+                    nx = ux
+                    ny = uy
+                    nz = uz
+                    vr = walls[wi, W_VR]
+                    wvx += vr * nx
+                    wvy += vr * ny
+                    wvz += vr * nz
+                elif kind == WALL_SHAFT:
+                    # outside of a cylinder over the span: the contact normal points to the axis
+                    overlap = ri - (rho - big_r)
+                    if ra < walls[wi, W_AMIN] or ra >= walls[wi, W_AMAX]:
+                        overlap = 0.0
+                    nx = -ux
+                    ny = -uy
+                    nz = -uz
+                else:
+                    # cone tip of half-angle alpha and base radius R, apex at the point, body along +axis up
+                    # to height H = R / tan(alpha); above H the sleeve takes over. In the meridian plane the
+                    # nearest feature is the apex (t <= 0), the generator (0 < t < L) or the base rim
+                    # (t >= L), t being the coordinate along the generator, L = R / sin(alpha).
+                    alpha = walls[wi, W_ANGLE]
+                    sa = math.sin(alpha)
+                    ca = math.cos(alpha)
+                    tip_h = big_r * ca / sa
+                    if ra >= tip_h:
+                        overlap = 0.0
+                        nx = 0.0
+                        ny = 0.0
+                        nz = 0.0
+                    else:
+                        t = rho * sa + ra * ca
+                        if t > 0.0 and t < big_r / sa:
+                            # the generator: signed distance rho cos(a) - h sin(a), positive outside (also
+                            # right for a centre inside the tip); the partner lies along (-cos a, sin a)
+                            overlap = ri - (rho * ca - ra * sa)
+                            nx = -ca * ux + sa * ex
+                            ny = -ca * uy + sa * ey
+                            nz = -ca * uz + sa * ez
+                        else:
+                            # apex or base rim: the partner is that point
+                            if t <= 0.0:
+                                dr = -rho
+                                da = -ra
+                            else:
+                                dr = big_r - rho
+                                da = tip_h - ra
+                            dist = math.sqrt(dr * dr + da * da)
+                            overlap = ri - dist
+                            if dist > 0.0:
+                                nx = (dr * ux + da * ex) / dist
+                                ny = (dr * uy + da * ey) / dist
+                                nz = (dr * uz + da * ez) / dist
+                            else:
+                                nx = ex
+                                ny = ey
+                                nz = ez
             if overlap <= 0.0:
                 for d in range(3):
                     wall_ht[i, wi, d] = 0.0

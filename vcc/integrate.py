@@ -52,8 +52,8 @@ def kick(n, v, w, f_int, t_int, inv_q, radius, mass, inertia, half_dt, alpha, gx
 
 
 @njit(cache=True, error_model="numpy")
-def drift(n, x, v, x0, dt, v_limit):
-    """x += dt v. Returns (largest squared displacement since the last build [m^2], first bad particle or -1).
+def drift(n, x, v, x0, dt, v_limit, w, rotation):
+    """x += dt v and rotation += dt w (the accumulated rotation vector [rad]). Returns (largest squared displacement since the last build [m^2], first bad particle or -1).
 
     A particle is bad when its position or velocity is not finite or its speed exceeds v_limit [m/s].
     """
@@ -71,6 +71,9 @@ def drift(n, x, v, x0, dt, v_limit):
         x[i, 0] += dt * vx
         x[i, 1] += dt * vy
         x[i, 2] += dt * vz
+        rotation[i, 0] += dt * w[i, 0]
+        rotation[i, 1] += dt * w[i, 1]
+        rotation[i, 2] += dt * w[i, 2]
         dx = x[i, 0] - x0[i, 0]
         dy = x[i, 1] - x0[i, 1]
         dz = x[i, 2] - x0[i, 2]

@@ -84,9 +84,9 @@ class Simulation:
         self.params = contact.pack()
         wc = wall_contact if wall_contact is not None else contact
         self.wall_params = np.zeros((max(len(self.walls), 1), self.params.size))
+        self.wall_contact = wc
         for k, wall in enumerate(self.walls):
-            m = wc if wall.friction is None else wc.with_friction(wall.friction)
-            self.wall_params[k] = m.pack()
+            self.wall_params[k] = self._wall_model(wall).pack()
 
         # --- state ---
         n = len(particles)
@@ -112,6 +112,7 @@ class Simulation:
         # time step
         m_min = float((mass * settings.density_scale).min())
         i_min = float((inertia * settings.density_scale).min())
+        self.mass_min, self.inertia_min = m_min, i_min   # [kg], [kg m^2]: critical time steps of added walls
         rho_min = float((particles.density * settings.density_scale).min())
         self.dt_critical = contact.critical_time_step(m_min, self.r_min, self.r_max, i_min, rho_min)
         self.dt = settings.dt
@@ -149,6 +150,59 @@ class Simulation:
         self._compute_forces(dt=0.0)
         self._check_force_failure()
 
+    def _wall_model(self, wall):
+        m = wall.contact if wall.contact is not None else self.wall_contact
+        return m if wall.friction is None else m.with_friction(wall.friction)
+
+    def _force_scale(self, radius):
+        """Force [N] at 5 % overlap of a grain of ``radius`` [m]: the largest over the grain law and the walls
+        with a contact model of their own (a stiff penetrometer), so the fixed-point range covers both."""
+        scale = self.contact.force_scale(radius)
+        for wall in self.walls:
+            if wall.contact is not None:
+                scale = np.maximum(scale, wall.contact.force_scale(radius))
+        return scale
+
+    def add_walls(self, walls) -> None:
+        """Add walls to a running simulation (the penetrometer after consolidation). They act from the next
+        force evaluation on; their contact model (``wall.contact`` or the simulation's wall contact) must keep
+        the time step below its critical value."""
+        walls = list(walls)
+        if not walls:
+            return
+        s = self.state
+        for wall in walls:
+            m = self._wall_model(wall)
+            crit = m.critical_time_step(self.mass_min, self.r_min, self.r_max, self.inertia_min)
+            if self.dt > crit:
+                raise ValueError(f"wall {wall.name!r}: the time step {self.dt:.4g} s is above the critical time step "
+                                 f"{crit:.4g} s of its contacts with the lightest grain: lower dt or the wall's "
+                                 "stiffness")
+        n_old = len(self.walls)
+        self.walls.extend(walls)
+        n_new = len(self.walls)
+        params = np.zeros((n_new, self.params.size))
+        params[:n_old] = self.wall_params[:n_old]
+        for k, wall in enumerate(walls):
+            params[n_old + k] = self._wall_model(wall).pack()
+        self.wall_params = params
+        for name in ("wall_ht", "wall_hr"):
+            old = getattr(s, name)
+            new = np.zeros((old.shape[0], n_new, 3))
+            new[:, :n_old] = old[:, :n_old]
+            setattr(s, name, new)
+        s.n_walls = n_new
+        self.wall_acc = np.zeros((n_new, 5), np.int64)
+        self.wall_n = np.zeros(n_new, np.int64)
+        # the new walls may widen the fixed-point range: re-express the last forces in the new quanta
+        inv_q = 2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local])
+        if not np.array_equal(inv_q, self.inv_q):
+            ratio = (inv_q / self.inv_q)[:, None]
+            s.f_int[: s.n_local] = np.rint(s.f_int[: s.n_local] * ratio).astype(np.int64)
+            s.t_int[: s.n_local] = np.rint(s.t_int[: s.n_local] * ratio).astype(np.int64)
+            self.inv_q = inv_q
+        self._size_dependent(self.r_min, self.r_max)
+
     def _size_dependent(self, r_min: float, r_max: float) -> None:
         """Everything derived from the global radius range [m]: size classes, ranges, wall quanta."""
         self.r_min, self.r_max = r_min, r_max
@@ -159,7 +213,7 @@ class Simulation:
         n_cls = int(math.floor(math.log(r_max / r_min) / math.log(ratio) + 1e-12)) + 1
         self.class_rmax = np.minimum(r_min * ratio ** np.arange(1, n_cls + 1), r_max)
         # fixed-point quanta of the wall sums (particles have their own, see forces.py)
-        f_scale = self.contact.force_scale(r_max)
+        f_scale = self._force_scale(r_max)
         self.q_wall = f_scale * 2.0**-WALL_FIXED_POINT_BITS                  # [N]
         self.q_stiff = f_scale / (0.05 * r_max) * 2.0**-WALL_FIXED_POINT_BITS  # [N/m]
 
@@ -231,7 +285,7 @@ class Simulation:
         self.pair_p, self.pair_q, self.ht, self.hr, self.n_pairs = pp, pq, ht, hr, count
         if wrap_positions:
             s.x0[: s.n_local] = s.x[: s.n_local]
-        self.inv_q = 2.0**FIXED_POINT_BITS / self.contact.force_scale(s.radius[: s.n_local])
+        self.inv_q = 2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local])
         self.rebuilds += 0 if first else 1
         t3 = time.perf_counter()
         self.phase_seconds["halo"] += t2 - t1
@@ -329,7 +383,7 @@ class Simulation:
         t0 = time.perf_counter()
         kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
              g[0], g[1], g[2], fixed)
-        disp2, bad = drift(n, s.x, s.v, s.x0, self.dt, self.v_limit)
+        disp2, bad = drift(n, s.x, s.v, s.x0, self.dt, self.v_limit, s.w, s.rotation)
         self.phase_seconds["integrate"] += time.perf_counter() - t0
         self.step_count += 1
         self.time += self.dt

@@ -25,6 +25,7 @@ FIELDS = {
     "zone": ((), np.int32),         # multi-scale zone tag [-]
     "shift": ((3,), np.float64),    # ghost image shift [m]
     "x0": ((3,), np.float64),       # position at the last neighbour build [m]
+    "rotation": ((3,), np.float64), # accumulated rotation vector, the integral of w dt [rad]
     "f_int": ((3,), np.int64),      # contact force, fixed point [force quantum]
     "t_int": ((3,), np.int64),      # contact torque, fixed point [torque quantum]
 }

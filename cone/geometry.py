@@ -1,0 +1,128 @@
+"""The penetrometer: a rigid 60 deg cone tip, a friction sleeve and a shaft, on the chamber axis.
+
+Geometry only (no simulation objects): vcc turns a :class:`Penetrometer` into three rigid walls (tip,
+sleeve, shaft) that call the same contact kernel as particle pairs. Coordinates along the axis are measured
+from the apex, positive into the body (upwards for a cone pushed down).
+
+Standard cone (ISO 22476-1): 10 cm^2 base (d_c = 35.7 mm), 60 deg apex, 150 cm^2 sleeve (length 133.7 mm).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+
+def _bad(field, value, allowed):
+    return ValueError(f"Penetrometer.{field} = {value!r} is not allowed: {allowed}")
+
+
+@dataclass(frozen=True)
+class Penetrometer:
+    """A cone penetrometer; every field checked on construction."""
+
+    diameter: float = 0.0356            # cone (and sleeve, shaft) diameter d_c [m]
+    apex_angle: float = math.pi / 3.0   # full apex angle of the tip [rad] (60 deg standard)
+    sleeve_length: float = 0.1337       # frictional sleeve length just above the tip [m]
+    shaft_length: float = 1.0           # frictionless shaft above the sleeve [m]
+    tip_friction: float = 0.60          # grain-tip sliding friction [-]
+    sleeve_friction: float = 0.60       # grain-sleeve sliding friction [-]
+    shaft_friction: float = 0.0         # grain-shaft sliding friction [-]
+    kn: float = 3.0e6                   # grain-cone normal stiffness [N/m] (VCC studies)
+    ks: float = 3.0e6                   # grain-cone shear stiffness [N/m]
+    velocity: float = 0.1               # penetration speed [m/s] (10 cm/s, 5x the lab rate)
+
+    def __post_init__(self):
+        def positive(name, allow_zero=False):
+            v = getattr(self, name)
+            ok = isinstance(v, (int, float)) and math.isfinite(v) and (v >= 0 if allow_zero else v > 0)
+            if not ok:
+                raise _bad(name, v, f"must be a finite number {'>= 0' if allow_zero else '> 0'}")
+        for name in ("diameter", "kn", "ks", "velocity", "shaft_length"):
+            positive(name)
+        for name in ("sleeve_length", "tip_friction", "sleeve_friction", "shaft_friction"):
+            positive(name, allow_zero=True)
+        if not (0.0 < self.apex_angle < math.pi):
+            raise _bad("apex_angle", self.apex_angle, "must lie in (0, pi) [rad]")
+
+    @property
+    def radius(self) -> float:
+        """[m]"""
+        return 0.5 * self.diameter
+
+    @property
+    def half_angle(self) -> float:
+        """Half the apex angle [rad]."""
+        return 0.5 * self.apex_angle
+
+    @property
+    def tip_height(self) -> float:
+        """Axial length of the conical tip [m]: R / tan(half angle)."""
+        return self.radius / math.tan(self.half_angle)
+
+    @property
+    def base_area(self) -> float:
+        """Projected tip area pi d_c^2 / 4 [m^2]: qc = vertical tip force / base_area."""
+        return math.pi * self.radius**2
+
+    @property
+    def sleeve_area(self) -> float:
+        """Lateral sleeve area pi d_c L_s [m^2]: fs = axial sleeve force / sleeve_area."""
+        return math.pi * self.diameter * self.sleeve_length
+
+    def spans(self) -> dict:
+        """Axial spans [m] from the apex of the three parts: tip, sleeve, shaft (consecutive, no gap)."""
+        h = self.tip_height
+        s = h + self.sleeve_length
+        return {"tip": (0.0, h), "sleeve": (h, s), "shaft": (s, s + self.shaft_length)}
+
+    def opening_radius(self, apex_below_plate: float) -> float:
+        """Radius [m] of the penetrometer's cross-section at a plane ``apex_below_plate`` [m] above the apex:
+        the top plate's opening, so that it closes exactly around the cone (no gap for grains to leave by)."""
+        if apex_below_plate <= 0.0:
+            return 0.0
+        return min(self.radius, apex_below_plate * math.tan(self.half_angle))
+
+    def surface_distance(self, rho, h):
+        """Signed distance [m] from points at radial distance ``rho`` [m] and axial height ``h`` [m] above the
+        apex to the penetrometer's surface (tip + sleeve + shaft), positive outside. Reference geometry in
+        numpy (tests compare the contact kernel against it)."""
+        rho = np.asarray(rho, float)
+        h = np.asarray(h, float)
+        a = self.half_angle
+        r = self.radius
+        top = self.tip_height + self.sleeve_length + self.shaft_length
+        # the body is the union of the cone (0 <= h <= H) and the cylinder (H <= h <= top); a point's distance
+        # to the boundary of a union of convex solids: outside, the min of distances to each; inside, minus
+        # the distance to the boundary (both solids' outward distances are negative)
+        d_cone = _cone_distance(rho, h, a, r)
+        d_cyl = _cylinder_distance(rho, h, r, self.tip_height, top)
+        return np.minimum(d_cone, d_cyl)
+
+
+def _cone_distance(rho, h, a, r):
+    """Signed distance to the solid cone of half-angle a, base radius r (apex at 0, base at H)."""
+    hh = r / math.tan(a)
+    # sample-free: closest point on the meridian triangle (0,0)-(r,hh)-(0,hh), positive outside
+    gen = _segment_distance(rho, h, 0.0, 0.0, r, hh)
+    base = _segment_distance(rho, h, 0.0, hh, r, hh)
+    d = np.minimum(gen, base)
+    inside = (h >= 0) & (h <= hh) & (rho <= h * math.tan(a))
+    # inside, the base is interior to the penetrometer (the sleeve sits on it): only the generator counts
+    return np.where(inside, -gen, d)
+
+
+def _cylinder_distance(rho, h, r, h0, h1):
+    side = _segment_distance(rho, h, r, h0, r, h1)
+    bottom = _segment_distance(rho, h, 0.0, h0, r, h0)
+    top = _segment_distance(rho, h, 0.0, h1, r, h1)
+    d = np.minimum(np.minimum(side, bottom), top)
+    inside = (h >= h0) & (h <= h1) & (rho <= r)
+    return np.where(inside, -d, d)
+
+
+def _segment_distance(px, py, ax, ay, bx, by):
+    dx, dy = bx - ax, by - ay
+    t = np.clip(((px - ax) * dx + (py - ay) * dy) / (dx * dx + dy * dy), 0.0, 1.0)
+    return np.hypot(px - (ax + t * dx), py - (ay + t * dy))
