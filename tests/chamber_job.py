@@ -14,20 +14,52 @@ def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--bc", default="BC1")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--penetrate", type=float, default=0.0, help="push a 25 mm cone this deep [m] after consolidation")
+    ap.add_argument("--velocity", type=float, default=0.5, help="cone speed [m/s]")
+    ap.add_argument("--checkpoint", default=None, help="write the consolidated state here")
+    ap.add_argument("--restart", default=None, help="start from this consolidated checkpoint (no generation)")
     args = ap.parse_args(argv)
     zones = scaling.MultiScaleZones((scaling.ScaleZone(0.04, 20.0), scaling.ScaleZone(0.10, 25.0)))
     spec = SpecimenSpec(0.10, 0.10, zones, scaling.ticino_ts4(), porosity=0.44, seed=3)
     model = vcc.ContactModel(vcc.LinearSpring(E_mod=4e8, k_ratio=2.0), friction=0.6)
-    res = generate(spec, model, steps_per_stage=100, settle_steps=1000, verbose=False,
-                   domain=make_domain(None, verbose=False))
-    rep = consolidate(res.sim, args.bc, 100e3, 50e3, scaling.TICINO_EMIN, scaling.TICINO_EMAX, tolerance=0.01,
-                      unbalanced=0.05)
-    out = {"ranks": res.sim.domain.size, "particles": res.sim.n_global, "checksum": res.sim.checksum(),
-           "converged": rep.converged, "steps": rep.steps, "wall_stress": rep.wall_stress, "target": rep.target,
-           "porosity": rep.porosity, "relative_density": rep.relative_density, "coordination": rep.coordination,
-           "unbalanced_ratio": rep.unbalanced_ratio, "zone_porosity": list(map(float, res.porosity.porosity)),
-           "summary": rep.summary()}
-    if res.sim.domain.rank == 0:
+    if args.restart:
+        from vcc.chamber import restart_chamber
+        sim = restart_chamber(args.restart, model, args.bc, 100e3, 50e3,
+                              wall_contact=model.frictionless(),
+                              domain=make_domain(None, verbose=False))
+        out = {"ranks": sim.domain.size, "particles": sim.n_global, "checksum": sim.checksum(), "restarted": True}
+    else:
+        res = generate(spec, model, steps_per_stage=100, settle_steps=1000, verbose=False,
+                       domain=make_domain(None, verbose=False))
+        sim = res.sim
+        rep = consolidate(sim, args.bc, 100e3, 50e3, scaling.TICINO_EMIN, scaling.TICINO_EMAX, tolerance=0.01,
+                          unbalanced=0.05)
+        out = {"ranks": sim.domain.size, "particles": sim.n_global, "checksum": sim.checksum(),
+               "converged": rep.converged, "steps": rep.steps, "wall_stress": rep.wall_stress, "target": rep.target,
+               "porosity": rep.porosity, "relative_density": rep.relative_density, "coordination": rep.coordination,
+               "unbalanced_ratio": rep.unbalanced_ratio, "zone_porosity": list(map(float, res.porosity.porosity)),
+               "summary": rep.summary()}
+        if args.checkpoint:
+            from vcc.checkpoint import write_checkpoint
+            write_checkpoint(sim, args.checkpoint)
+    if args.penetrate > 0:
+        import numpy as np
+        from cone import Penetrometer
+        from vcc.penetrate import penetrate
+        pen = Penetrometer(diameter=0.025, sleeve_length=0.03, shaft_length=0.2, velocity=args.velocity)
+        pr = penetrate(sim, pen, args.penetrate, output_every=50)
+        s = sim.state
+        n = s.n_local
+        tip = sim.walls[-3]
+        rho = np.hypot(s.x[:n, 0], s.x[:n, 1])
+        h = s.x[:n, 2] - tip.point[2]
+        gap = pen.surface_distance(rho, h)
+        inside = int(sim.domain.sum_int(np.array([(gap < 0).sum()], np.int64))[0])
+        out.update({"checksum_after_cone": sim.checksum(), "inside_penetrometer": inside,
+                    "min_gap_over_radius": float(sim.domain.max(float(-(gap / s.radius[:n]).min()))),
+                    "penetration_steps": pr.steps, "penetration_seconds": pr.seconds,
+                    "series": {k: v.tolist() for k, v in pr.series.items()}})
+    if sim.domain.rank == 0:
         text = json.dumps(out)
         if args.out:
             open(args.out, "w").write(text)

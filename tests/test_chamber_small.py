@@ -15,10 +15,13 @@ from pathlib import Path
 JOB = Path(__file__).resolve().parent / "chamber_job.py"
 
 
-def run_job(ranks, tmp_path, bc="BC1"):
+PENETRATE = 0.03    # [m]: a 25 mm cone at 0.5 m/s after consolidation (BC1 runs)
+
+
+def run_job(ranks, tmp_path, bc="BC1", penetrate=0.0, *extra):
     out = tmp_path / f"chamber_{bc}_{ranks}.json"
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    cmd = [sys.executable, str(JOB), "--bc", bc, "--out", str(out)]
+    cmd = [sys.executable, str(JOB), "--bc", bc, "--out", str(out), "--penetrate", str(penetrate), *map(str, extra)]
     if ranks > 1:
         cmd = [mpiexec(), "--oversubscribe", "-n", str(ranks)] + cmd
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=900, env=env)
@@ -28,7 +31,10 @@ def run_job(ranks, tmp_path, bc="BC1"):
 
 @pytest.fixture(scope="module")
 def bc1_serial(tmp_path_factory):
-    return run_job(1, tmp_path_factory.mktemp("bc1"))
+    d = tmp_path_factory.mktemp("bc1")
+    out = run_job(1, d, "BC1", PENETRATE, "--checkpoint", d / "consolidated.h5")
+    out["checkpoint"] = str(d / "consolidated.h5")
+    return out
 
 
 def test_bc1_reaches_both_stresses_within_one_percent(bc1_serial):
@@ -47,9 +53,37 @@ def test_bc3_lateral_wall_stays_put_and_plates_reach_sigma_v(tmp_path):
         assert abs(r["wall_stress"][wall] / 100e3 - 1.0) < 0.01
 
 
+def test_cone_enters_the_consolidated_chamber(bc1_serial):
+    """The cone goes down through the top plate's opening: no grain centre ever ends up inside the
+    penetrometer, the tip resistance builds up with depth and grains bear on the tip and the sleeve."""
+    r = bc1_serial
+    s = r["series"]
+    assert r["inside_penetrometer"] == 0
+    assert s["depth"][-1] == pytest.approx(PENETRATE, rel=0.01)
+    n = len(s["depth"])
+    first, last = sum(s["tip_resistance"][: n // 4]) / (n // 4), sum(s["tip_resistance"][-n // 4:]) / (n // 4)
+    assert last > 2.0 * first and last > 1e5          # builds up; > 100 kPa at 100 kPa confinement
+    assert max(s["tip_contacts"]) >= 3
+    # the cone pushes the plate's grains aside; the servo keeps sigma_v
+    assert min(s["top_plate_z"]) > 0.0
+
+
 @pytest.mark.mpi
 def test_two_ranks_give_the_same_consolidated_chamber(bc1_serial, tmp_path):
-    par = run_job(2, tmp_path)
+    par = run_job(2, tmp_path, penetrate=PENETRATE)
     assert par["ranks"] == 2
-    for key in ("checksum", "steps", "wall_stress", "porosity", "coordination", "unbalanced_ratio"):
+    for key in ("checksum", "steps", "wall_stress", "porosity", "coordination", "unbalanced_ratio",
+                "checksum_after_cone", "series"):
         assert par[key] == bc1_serial[key], key
+
+
+@pytest.mark.mpi
+def test_restart_of_the_consolidated_chamber_on_two_ranks_matches_the_uninterrupted_run(bc1_serial, tmp_path):
+    """The consolidated chamber (servo state, wall positions, contact history) written by the 1-rank run,
+    restarted on 2 ranks and penetrated: the same state and the same qc series, bit for bit, as the 1-rank
+    run that went on without stopping."""
+    par = run_job(2, tmp_path, "BC1", PENETRATE, "--restart", bc1_serial["checkpoint"])
+    assert par["ranks"] == 2 and par["restarted"]
+    assert par["checksum"] == bc1_serial["checksum"]
+    assert par["checksum_after_cone"] == bc1_serial["checksum_after_cone"]
+    assert par["series"] == bc1_serial["series"]

@@ -95,8 +95,7 @@ def test_bad_arguments_name_the_flag(args, flag, capsys):
 
 
 def test_unknown_job(capsys):
-    with pytest.raises(SystemExit):
-        cli.main(["run", "no-such-job"])
+    assert cli.main(["run", "no-such-job"]) == 2
     assert "no-such-job" in capsys.readouterr().err
 
 
@@ -113,7 +112,7 @@ def test_robertson_is_delegated(capsys):
 
 @pytest.mark.timeout(300)
 def test_run_demo_small(tmp_path):
-    p = vcc("run", "--particles", 300, "--out", tmp_path / "out", cwd=tmp_path)
+    p = vcc("run", "demo", "--particles", 300, "--out", tmp_path / "out", cwd=tmp_path)
     assert p.returncode == 0, p.stderr
     assert "[pour" in p.stdout and "[settle]" in p.stdout and "ETA" in p.stdout
     assert "floor force" in p.stdout and "coordination number" in p.stdout and "run time" in p.stdout

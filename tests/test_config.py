@@ -18,7 +18,7 @@ from vcc import estimate as E
 
 REPO = Path(__file__).resolve().parents[1]
 JOBS = REPO / "jobs"
-SHIPPED = sorted(JOBS.glob("*.toml"))
+SHIPPED = sorted(p for p in JOBS.glob("*.toml") if not p.stem.startswith("triaxial_"))   # chamber jobs
 ENEL = [f"enel_ismes_{bc}_{s}" for bc in ("bc1", "bc3") for s in (122, 212, 313)]
 ENV = dict(os.environ, PYTHONPATH=str(REPO))
 
@@ -407,3 +407,8 @@ def test_vcc_check_invalid_exits_2(tmp_path):
     assert "key 'chamber.diameter' = 1.2: missing unit" in p.stderr
     p = vcc("check", tmp_path / "absent.toml")
     assert p.returncode == 2 and "not found" in p.stderr
+
+
+def test_a_triaxial_job_given_as_a_chamber_job_says_which_command_runs_it():
+    with pytest.raises(C.JobError, match="vcc triaxial"):
+        C.load_job(JOBS / "triaxial_ticino.toml")

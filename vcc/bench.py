@@ -168,4 +168,8 @@ def warm_compile() -> None:
     sim.run(1)
     sim.contacts_per_particle()
     sim.checksum()
+    from .fields import contact_sums, fields_from_particles
+    cs = contact_sums(sim)
+    n = sim.state.n_local
+    fields_from_particles(sim.state.x[:n], sim.state.radius[:n], cs.moments, [0.0, 2e-3], [0.0, 4e-3])
     _compiled = True

@@ -48,7 +48,8 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     spec = specimen_spec(job)
     res = generate(spec, job.contact_model(), dt_safety=job.run.dt_safety, n_rings=job.boundary.rings,
                    local_damping=job.contact.local_damping, domain=domain, verbose=verbose, progress=progress,
-                   shape=shape_assigner(job), wall_contact=job.wall_contact_model(), rotation=job.shape.rotation)
+                   shape=shape_assigner(job), wall_contact=job.wall_contact_model(), rotation=job.shape.rotation,
+                   friction_during=job.consolidation.generation_friction, density_scale=job.run.density_scale)
     sim = res.sim
     path = os.path.join(out_dir, f"{job.name}_consolidated.h5")
     flag = install_signal_checkpoint(sim, path)
@@ -75,3 +76,24 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
         with open(os.path.join(out_dir, f"{job.name}_consolidation.json"), "w") as f:
             json.dump(report, f, indent=1, default=float)
     return sim, res, rep, report
+
+
+def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float = 360.0, wall_contact=None,
+                    cone_contacts=None, domain=None, tolerance: float = 0.01, verbose: bool = False):
+    """A chamber simulation continuing bit for bit from checkpoint ``path`` (any rank count): the walls are
+    rebuilt from the file, the BC servos re-attached (their state restored from the file). A checkpoint
+    taken during penetration also holds the penetrometer's walls: ``cone_contacts`` {wall name: ContactModel}
+    gives their contact models (code, not stored)."""
+    from .checkpoint import read_checkpoint, restart
+    from .consolidate import attach_to_walls
+
+    ck = read_checkpoint(path)
+    walls = ck.make_walls(without_controllers=True)
+    r_min = float(ck.particles["radius"].min())
+    attach_to_walls(walls, bc, sigma_v, sigma_h, sector, 1e-4 * r_min / float(ck.settings["dt"]),
+                    tolerance=tolerance)
+    for w in walls:
+        if cone_contacts and w.name in cone_contacts:
+            w.contact = cone_contacts[w.name]
+    return restart(path, contact, walls=walls, wall_contact=wall_contact, domain=domain, verbose=verbose,
+                   strict=True)

@@ -329,13 +329,14 @@ class Checkpoint:
         return Particles(x=p["x"], radius=r, density=rho, v=p["v"], w=p["w"], mu_r=p["mu_r"], psi=p["psi"],
                          zone=p["zone"], gid=p["gid"])
 
-    def make_walls(self):
+    def make_walls(self, without_controllers: bool = False):
         """Walls of the saved classes and state. Controllers are code: a checkpoint of walls that had one
-        is refused here (give restart() the walls, or a walls factory)."""
+        is refused here (give restart() the walls, or a walls factory) unless ``without_controllers`` (the
+        caller attaches them before the restart)."""
         from .walls import ConeTipWall, CylinderWall, PlaneWall, ShaftWall
         out = []
         for rec in self.walls:
-            if rec["has_controller"]:
+            if rec["has_controller"] and not without_controllers:
                 raise ValueError(f"restart from {self.path}: wall {rec['name']!r} was driven by a controller "
                                  f"({rec.get('controller_class')}), which a checkpoint cannot hold: give restart() "
                                  "walls= or walls_factory= with that controller")

@@ -1,8 +1,14 @@
 """The ``vcc`` command: thin argument parsing; the work is done in the modules it calls.
 
-    vcc run [JOB]          the demo job (vcc.demo): pour and settle ~2,000 spheres, out/demo_state.h5, out/demo.png
+    vcc run [JOB]          a chamber job end to end (vcc.job): generate, consolidate, penetrate, results, pictures;
+                           no JOB: the embedded small chamber; ``vcc run demo``: pour and settle ~2,000 spheres
+    vcc check JOB          validate a job; particle count, memory, time estimate
+    vcc consolidate JOB    generate and consolidate only
     vcc bench [...]        the standard benchmark (vcc.bench), one JSON object on stdout; --lammps: side by side
     vcc robertson FILE     Robertson soil-behaviour-type classification of a CPT (vcc.robertson)
+    vcc triaxial JOB       drained triaxial test and the rotation series (vcc.triaxial)
+    vcc calibrate CSV      fit mu (and a, b) to a measured triaxial curve (vcc.calibrate)
+    vcc diagnose DATA...   misfit, cause, extension and gain against measured data (vcc.diagnose)
 """
 from __future__ import annotations
 
@@ -16,6 +22,8 @@ from pathlib import Path
 REPO_ROOT = Path(__file__).resolve().parent.parent
 DEFAULT_PACKING = REPO_ROOT.parent / "shared" / "bench" / "pack20k.npz"
 JOBS = ("demo",)
+# sub-commands with their own argument parser: vcc.<name>.main(argv)
+DELEGATED = ("robertson", "triaxial", "calibrate", "diagnose")
 
 
 def _int_at_least(minimum: int, what: str):
@@ -118,13 +126,51 @@ def _cmd_bench(args, parser) -> int:
 
 # ----------------------------------------------------------------------------------------------------- run
 def _cmd_run(args, parser) -> int:
-    job = args.job or "demo"
-    if job not in JOBS:
-        parser.error(f"argument JOB: unknown job {job!r} (available for now: {', '.join(JOBS)})")
-    from . import demo
+    if args.job in JOBS:
+        from . import demo
 
-    demo.main(particles=args.particles, out=args.out)
-    return 0
+        demo.main(particles=args.particles, out=args.out)
+        return 0
+    from domain import make_domain
+
+    from .job import run_job
+    from .progress import ProgressBar
+    try:
+        job = _load_job_arg(args.job)
+    except (ValueError, OSError) as exc:
+        print(f"vcc run: error: {exc}", file=sys.stderr)
+        return 2
+    domain = make_domain(None)
+    lead = domain.rank == 0
+    bar = ProgressBar(enabled=lead and not args.quiet)
+    summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures)
+    bar.close()
+    if lead:
+        _print_run_summary(summary)
+    return 0 if not summary.get("interrupted") and not summary.get("penetration", {}).get("interrupted") else 1
+
+
+def _print_run_summary(s: dict) -> None:
+    if s.get("interrupted"):
+        print(f"vcc run: interrupted during {s['stage']}; checkpoint {s['checkpoint']}")
+        return
+    c = s["consolidation"]
+    print(f"vcc run: {s['job']}: {s['particles']} grains on {s['ranks']} rank(s); consolidated "
+          f"{'(converged)' if c['converged'] else '(NOT converged)'} to porosity {c['porosity']:.4f}, "
+          f"Dr {100 * c['relative_density']:.1f} %")
+    st, corr, p = s["steady"], s["correlation"], s["penetration"]
+    if "qc" in st:
+        print(f"vcc run: steady qc = {st['qc'] / 1e6:.3f} +- {st['qc_sem'] / 1e6:.3f} MPa, fs = {st['fs'] / 1e3:.1f} kPa, "
+              f"Rf = {st['friction_ratio']:.2f} % over depth {st['depth_from']:.3f}-{st['depth_to']:.3f} m "
+              f"({st['tip_contacts']:.1f} grains on the tip); inertial number {p['inertial_number']:.2g}")
+    else:
+        print(f"vcc run: no steady state: {st.get('error')}")
+    print(f"vcc run: Ticino chamber correlation at this stress and density: qc = "
+          f"{corr['qc_chamber_expected'] / 1e6:.2f} MPa ({corr['note']})")
+    print(f"vcc run: {p['steps']} penetration steps; total {s['seconds']['total']:.0f} s; state checksum {s['checksum']}")
+    for path in [s.get("results")] + list(s.get("pictures", [])):
+        if path:
+            print(f"wrote {path}")
 
 
 # ----------------------------------------------------------------------------------------------------- check
@@ -204,12 +250,15 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--version", action="version", version=f"vcc {__version__}")
     sub = p.add_subparsers(dest="command", metavar="COMMAND")
 
-    r = sub.add_parser("run", help="run a job (for now: the demo, pour and settle ~2,000 spheres)",
-                       description="Run a job. For now the only job is the demo: ~2,000 polydisperse spheres "
-                       "poured into a box and settled; writes OUT/demo_state.h5 and OUT/demo.png.")
-    r.add_argument("job", nargs="?", metavar="JOB", help="job name (default: demo)")
-    r.add_argument("--particles", type=_positive_int, default=2000, help="number of spheres (default 2000)")
+    r = sub.add_parser("run", help="run a chamber job end to end (no JOB: the embedded small chamber)",
+                       description="Run a chamber job: generate the specimen, consolidate it, push the cone, write "
+                       "OUT/<name>_results.h5, checkpoints, PNG pictures and VTK files. Without JOB: the embedded "
+                       "small chamber (~15 min on 2 cores). JOB 'demo': pour and settle ~2,000 spheres.")
+    r.add_argument("job", nargs="?", metavar="JOB", help="job file or name in jobs/ (default: embedded small chamber)")
+    r.add_argument("--particles", type=_positive_int, default=2000, help="demo only: number of spheres")
     r.add_argument("--out", default="out", help="output folder (default ./out)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--no-pictures", action="store_true", help="results file only (no PNG/VTK)")
     r.set_defaults(func=_cmd_run, parser=r)
 
     b = sub.add_parser("bench", help="time the standard benchmark; one JSON object on stdout",
@@ -248,7 +297,13 @@ def build_parser() -> argparse.ArgumentParser:
     k.add_argument("--quiet", action="store_true", help="no progress line")
     k.set_defaults(func=_cmd_consolidate, parser=k)
 
-    sub.add_parser("robertson", help="Robertson soil-behaviour-type classification of a CPT (CSV)",
+    sub.add_parser("robertson", help="Robertson soil-behaviour-type classification of a CPT (CSV or results .h5)",
+                   add_help=False)
+    sub.add_parser("triaxial", help="drained triaxial element test (TOML job; --series: the rotation presets)",
+                   add_help=False)
+    sub.add_parser("calibrate", help="fit the sliding friction (and the rolling law) to a measured triaxial curve",
+                   add_help=False)
+    sub.add_parser("diagnose", help="what the simulation gets wrong against measured data, why, and the gain",
                    add_help=False)
     return p
 
@@ -270,9 +325,9 @@ def main(argv=None) -> int:
 def _main(argv=None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        if argv and argv[0] == "robertson":
-            from . import robertson
-            return robertson.main(argv[1:])
+        if argv and argv[0] in DELEGATED:
+            import importlib
+            return importlib.import_module(f"vcc.{argv[0]}").main(argv[1:])
         parser = build_parser()
         args = parser.parse_args(argv)
         if args.command is None:

@@ -38,6 +38,7 @@ from __future__ import annotations
 import difflib
 import math
 import re
+import json
 import tomllib
 from dataclasses import MISSING, dataclass, field, fields, replace
 from pathlib import Path
@@ -613,6 +614,9 @@ class Consolidation(_Section):
     stress_tolerance: float = _f("number", 0.01, doc="relative wall stress error [-]", gt=0.0, lt=1.0)
     unbalanced_force_ratio: float = _f("number", 0.05, doc="mean unbalanced force / mean wall-contact force [-] (vcc.consolidate)",
                                        gt=0.0, lt=1.0)
+    generation_friction: float = _f("number", 0.0, doc="grain friction while the specimen is made (radius "
+                                    "expansion and compression to the target porosity); restored after [-]",
+                                    ge=0.0)
 
 
 @dataclass(frozen=True)
@@ -630,6 +634,8 @@ class Cone(_Section):
     sleeve_friction: float = _f("number", 0.60, doc="grain-sleeve friction [-]", ge=0.0)
     sleeve_length: float = _f("length", 1.0, doc="frictional sleeve length above the tip [m]", ge=0.0)
     velocity: float = _f("velocity", 0.1, doc="penetration velocity [m/s]", gt=0.0)
+    field_depths: tuple | None = _f("list:length", None, doc="tip depths at which stress fields and particle "
+                                    "snapshots are taken, besides the end [m] (default: half the depth)", gt=0.0)
 
     @property
     def radius(self) -> float:
@@ -655,6 +661,10 @@ class Run(_Section):
     output_every: int = _f("int", 1000, doc="write cone and wall forces every this many steps [-]", ge=1)
     checkpoint_every: int = _f("int", 100_000, doc="write a restart file every this many steps [-]", ge=1)
     seed: int = _f("int", 0, doc="random seed of the specimen [-]", ge=0)
+    density_scale: float = _f("number", 1.0, doc="multiply grain masses and inertias by this (a larger stable "
+                              "time step; raises the inertial number by its square root) [-]", gt=0.0)
+    field_cell: float | None = _f("length", None, doc="(r, z) cell size of the stress fields [m] (default: 2 "
+                                  "zone-0 D50)", gt=0.0)
 
 
 SECTIONS: dict[str, type] = {
@@ -818,7 +828,7 @@ class Job:
                 warnings.append(f"boundary.{k} = {getattr(self.boundary, k):g} Pa: above {STRESS_WARN:g} Pa "
                                 "Ticino grains crush, which this model does not include")
         rate = self.cone.velocity / self.cone.diameter
-        inertial = rate * d50_0 / math.sqrt(self.boundary.mean_stress / self.sand.density)
+        inertial = rate * d50_0 / math.sqrt(self.boundary.mean_stress / (self.sand.density * self.run.density_scale))
         if inertial > 1e-1:
             warnings.append(f"inertial number near the cone ~{inertial:.2g} > 0.1 (collisional): cone.velocity "
                             "is far too fast for a quasi-static test")
@@ -860,7 +870,8 @@ class Job:
         """vcc.RunSettings with this job's rotation mode and local damping."""
         from .simulation import RunSettings
 
-        return RunSettings(dt=dt, rotation=self.shape.rotation, local_damping=self.contact.local_damping)
+        return RunSettings(dt=dt, rotation=self.shape.rotation, local_damping=self.contact.local_damping,
+                           density_scale=self.run.density_scale)
 
     # --------------------------------------------------------------------------------------- echo
     def to_dict(self) -> dict:
@@ -901,6 +912,9 @@ def job_from_dict(data: dict, base_dir=None) -> Job:
     if not isinstance(data, dict):
         raise JobError("", f"a job is a TOML table, got {type(data).__name__}")
     base = Path(base_dir) if base_dir is not None else None
+    if "sample" in data and "chamber" not in data:
+        raise JobError("sample", "this is a triaxial element-test job ([sample], no [chamber]): run it with "
+                       "`vcc triaxial JOB` (vcc.triaxial.load_job), not as a chamber job")
     for k in data:
         if k not in _TOP_LEVEL:
             raise _unknown(k, k, None)
@@ -1036,14 +1050,36 @@ tip_friction = 0.60
 sleeve_friction = 0.60
 sleeve_length = "100 cm"
 velocity = "0.1 m/s"
-depth = "0.15 m"
+depth = "0.12 m"
 
 [run]
 dt_safety = 0.2
-output_every = 500
+output_every = 200
 checkpoint_every = 50000
 seed = 1
+# masses x100: a 10x longer stable time step, so that the whole job runs in ~15 min on 2 cores; the
+# inertial number of the penetration rises 10x (reported in the results). Full-size jobs use 1.
+density_scale = 100.0
 """
+
+
+def _toml_value(v) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, str):
+        return json.dumps(v)
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    return repr(float(v)) if isinstance(v, float) else str(v)
+
+
+def dumps_job(job: Job) -> str:
+    """The job as TOML text (SI values with units); loads_job(dumps_job(job)) == job."""
+    d = job.to_dict()
+    lines = [f"name = {_toml_value(d['name'])}", f"description = {_toml_value(d['description'])}"]
+    for sec in SECTIONS:
+        lines += ["", f"[{sec}]"] + [f"{k} = {_toml_value(v)}" for k, v in d[sec].items()]
+    return "\n".join(lines) + "\n"
 
 
 def embedded_small_job() -> Job:

@@ -53,20 +53,35 @@ def _walls(sim):
     return planes["bottom"], planes["top"], rings
 
 
+# integral action of the chamber servos (vcc.servo.StressServo): removes the P-law's steady lag (~0.8 %)
+CHAMBER_SERVO_INTEGRAL = 1e-3
+
+
 def attach_boundary(sim, bc: str, sigma_v: float | None, sigma_h: float | None, sector: float = 360.0,
-                    max_speed: float | None = None, gain_factor: float = 0.5, tolerance: float = 0.01) -> dict:
+                    max_speed: float | None = None, gain_factor: float = 0.5, tolerance: float = 0.01,
+                    integral: float = CHAMBER_SERVO_INTEGRAL) -> dict:
     """Give the chamber's plates and rings their controllers for ``bc``; returns {wall name: controller}."""
-    bottom, top, rings = _walls(sim)
-    frac = sector / 360.0
     if max_speed is None:
         max_speed = 1e-4 * sim.r_min / sim.dt     # a wall moves at most 1e-4 smallest radii per step
+    return attach_to_walls(sim.walls, bc, sigma_v, sigma_h, sector, max_speed, gain_factor, tolerance, integral)
+
+
+def attach_to_walls(walls, bc: str, sigma_v: float | None, sigma_h: float | None, sector: float,
+                    max_speed: float, gain_factor: float = 0.5, tolerance: float = 0.01,
+                    integral: float = CHAMBER_SERVO_INTEGRAL) -> dict:
+    """attach_boundary on a list of walls (the plates 'bottom' and 'top' and the cylinder rings), before a
+    Simulation exists (a restart needs the controllers to put their saved state in)."""
+    planes = {w.name: w for w in walls if isinstance(w, PlaneWall)}
+    bottom, top = planes["bottom"], planes["top"]
+    rings = [w for w in walls if isinstance(w, CylinderWall)]
+    frac = sector / 360.0
 
     def plate_area(wall):
         r = sum(ring.radius for ring in rings) / len(rings)
         return math.pi * r * r * frac
 
     ctl = boundary_controllers(bc, sigma_v, sigma_h, plate_area=plate_area, n_rings=len(rings),
-                               max_speed=max_speed, gain_factor=gain_factor, tolerance=tolerance)
+                               max_speed=max_speed, gain_factor=gain_factor, tolerance=tolerance, integral=integral)
     n = len(rings)
 
     def ring_area(k):

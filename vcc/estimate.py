@@ -93,7 +93,7 @@ class Estimate:
 
 def wave_speed(job: Job) -> float:
     """Compression wave speed of a chain of equal grains [m/s]: sqrt(3 E_mod / (2 rho))."""
-    return math.sqrt(1.5 * job.contact.E_mod / job.sand.density)
+    return math.sqrt(1.5 * job.contact.E_mod / (job.sand.density * job.run.density_scale))
 
 
 def estimate(job: Job, rate: float = DEFAULT_RATE, ranks: int = 1) -> Estimate:
@@ -118,7 +118,7 @@ def estimate(job: Job, rate: float = DEFAULT_RATE, ranks: int = 1) -> Estimate:
     total = int(round(sum(r.particles for r in rows)))
 
     # time step: the smallest grain against the stiffest contact
-    rho = job.sand.density
+    rho = job.sand.density * job.run.density_scale       # masses and inertias scaled: longer stable steps
     r_min = 0.5 * min(r.d_min for r in rows)
     r_max = 0.5 * max(r.d_max for r in rows)
     m_min = rho * 4.0 / 3.0 * math.pi * r_min**3

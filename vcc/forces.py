@@ -130,6 +130,117 @@ W_KIND, W_PX, W_PY, W_PZ, W_NX, W_NY, W_NZ, W_RADIUS, W_VX, W_VY, W_VZ, W_VR, W_
 W_SIZE = 15
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def wall_geometry(walls, wi, x, i, ri):
+    """Overlap [m], unit normal from particle i to wall wi, and the wall's velocity at the contact [m/s].
+
+    Plane (with an optional opening), cylinder inside (a ring over its span), cone tip (apex, generator,
+    base rim) and shaft outside; the one geometry of wall_forces and the stress moments of vcc.fields.
+    """
+    kind = walls[wi, W_KIND]
+    nx = 0.0
+    ny = 0.0
+    nz = 0.0
+    if kind == WALL_PLANE:
+        ax = walls[wi, W_NX]
+        ay = walls[wi, W_NY]
+        az = walls[wi, W_NZ]
+        rx = x[i, 0] - walls[wi, W_PX]
+        ry = x[i, 1] - walls[wi, W_PY]
+        rz = x[i, 2] - walls[wi, W_PZ]
+        gap = rx * ax + ry * ay + rz * az
+        overlap = ri - gap
+        hole = walls[wi, W_RADIUS]
+        if hole > 0.0:
+            px = rx - gap * ax
+            py = ry - gap * ay
+            pz = rz - gap * az
+            if px * px + py * py + pz * pz < hole * hole:
+                overlap = 0.0
+        nx = -ax
+        ny = -ay
+        nz = -az
+        wvx = walls[wi, W_VX]
+        wvy = walls[wi, W_VY]
+        wvz = walls[wi, W_VZ]
+    else:
+        ex = walls[wi, W_NX]
+        ey = walls[wi, W_NY]
+        ez = walls[wi, W_NZ]
+        rx = x[i, 0] - walls[wi, W_PX]
+        ry = x[i, 1] - walls[wi, W_PY]
+        rz = x[i, 2] - walls[wi, W_PZ]
+        ra = rx * ex + ry * ey + rz * ez
+        rx -= ra * ex
+        ry -= ra * ey
+        rz -= ra * ez
+        rho = math.sqrt(rx * rx + ry * ry + rz * rz)
+        if rho > 0.0:
+            ux = rx / rho
+            uy = ry / rho
+            uz = rz / rho
+        else:
+            ux = 1.0
+            uy = 0.0
+            uz = 0.0
+        big_r = walls[wi, W_RADIUS]
+        wvx = walls[wi, W_VX]
+        wvy = walls[wi, W_VY]
+        wvz = walls[wi, W_VZ]
+        if kind == WALL_CYLINDER:
+            overlap = ri - (big_r - rho)
+            if ra < walls[wi, W_AMIN] or ra >= walls[wi, W_AMAX]:
+                overlap = 0.0
+            nx = ux
+            ny = uy
+            nz = uz
+            vr = walls[wi, W_VR]
+            wvx += vr * nx
+            wvy += vr * ny
+            wvz += vr * nz
+        elif kind == WALL_SHAFT:
+            overlap = ri - (rho - big_r)
+            if ra < walls[wi, W_AMIN] or ra >= walls[wi, W_AMAX]:
+                overlap = 0.0
+            nx = -ux
+            ny = -uy
+            nz = -uz
+        elif kind == WALL_CONE:
+            alpha = walls[wi, W_ANGLE]
+            sa = math.sin(alpha)
+            ca = math.cos(alpha)
+            tip_h = big_r * ca / sa
+            if ra >= tip_h:
+                overlap = 0.0
+            else:
+                t = rho * sa + ra * ca
+                if t > 0.0 and t < big_r / sa:
+                    overlap = ri - (rho * ca - ra * sa)
+                    nx = -ca * ux + sa * ex
+                    ny = -ca * uy + sa * ey
+                    nz = -ca * uz + sa * ez
+                else:
+                    if t <= 0.0:
+                        dr = -rho
+                        da = -ra
+                    else:
+                        dr = big_r - rho
+                        da = tip_h - ra
+                    dist = math.sqrt(dr * dr + da * da)
+                    overlap = ri - dist
+                    if dist > 0.0:
+                        nx = (dr * ux + da * ex) / dist
+                        ny = (dr * uy + da * ey) / dist
+                        nz = (dr * uz + da * ez) / dist
+                    else:
+                        nx = ex
+                        ny = ey
+                        nz = ez
+        else:
+            overlap = -1.0   # a kind this module does not know: no contact (flagged by the force check)
+    return overlap, nx, ny, nz, wvx, wvy, wvz
+
+
 @njit(cache=True, error_model="numpy")
 def wall_forces(n_local, x, v, w, radius, mass, mu_r, walls, wall_params, wall_ht, wall_hr, dt,
                 f_int, t_int, inv_q, wall_acc, wall_n, inv_qw, inv_qk):
@@ -147,116 +258,7 @@ def wall_forces(n_local, x, v, w, radius, mass, mu_r, walls, wall_params, wall_h
     for i in range(n_local):
         ri = radius[i]
         for wi in range(n_walls):
-            kind = walls[wi, W_KIND]
-            if kind == WALL_PLANE:
-                ax = walls[wi, W_NX]
-                ay = walls[wi, W_NY]
-                az = walls[wi, W_NZ]
-                rx = x[i, 0] - walls[wi, W_PX]
-                ry = x[i, 1] - walls[wi, W_PY]
-                rz = x[i, 2] - walls[wi, W_PZ]
-                gap = rx * ax + ry * ay + rz * az
-                overlap = ri - gap
-                hole = walls[wi, W_RADIUS]
-                if hole > 0.0:
-                    # the opening the penetrometer passes through: particles centred over it are the cone's
-                    px = rx - gap * ax
-                    py = ry - gap * ay
-                    pz = rz - gap * az
-                    if px * px + py * py + pz * pz < hole * hole:
-                        overlap = 0.0
-                nx = -ax
-                ny = -ay
-                nz = -az
-                wvx = walls[wi, W_VX]
-                wvy = walls[wi, W_VY]
-                wvz = walls[wi, W_VZ]
-            else:
-                ex = walls[wi, W_NX]
-                ey = walls[wi, W_NY]
-                ez = walls[wi, W_NZ]
-                rx = x[i, 0] - walls[wi, W_PX]
-                ry = x[i, 1] - walls[wi, W_PY]
-                rz = x[i, 2] - walls[wi, W_PZ]
-                ra = rx * ex + ry * ey + rz * ez
-                rx -= ra * ex
-                ry -= ra * ey
-                rz -= ra * ez
-                rho = math.sqrt(rx * rx + ry * ry + rz * rz)
-                if rho > 0.0:
-                    ux = rx / rho
-                    uy = ry / rho
-                    uz = rz / rho
-                else:
-                    ux = 1.0
-                    uy = 0.0
-                    uz = 0.0
-                big_r = walls[wi, W_RADIUS]
-                wvx = walls[wi, W_VX]
-                wvy = walls[wi, W_VY]
-                wvz = walls[wi, W_VZ]
-                if kind == WALL_CYLINDER:
-                    overlap = ri - (big_r - rho)
-                    # a cylinder segment (a ring of the lateral wall) touches particles whose centre lies in
-                    # its axial span [W_AMIN, W_AMAX) measured along the axis from its point
-                    if ra < walls[wi, W_AMIN] or ra >= walls[wi, W_AMAX]:
-                        overlap = 0.0
-                    nx = ux
-                    ny = uy
-                    nz = uz
-                    vr = walls[wi, W_VR]
-                    wvx += vr * nx
-                    wvy += vr * ny
-                    wvz += vr * nz
-                elif kind == WALL_SHAFT:
-                    # outside of a cylinder over the span: the contact normal points to the axis
-                    overlap = ri - (rho - big_r)
-                    if ra < walls[wi, W_AMIN] or ra >= walls[wi, W_AMAX]:
-                        overlap = 0.0
-                    nx = -ux
-                    ny = -uy
-                    nz = -uz
-                else:
-                    # cone tip of half-angle alpha and base radius R, apex at the point, body along +axis up
-                    # to height H = R / tan(alpha); above H the sleeve takes over. In the meridian plane the
-                    # nearest feature is the apex (t <= 0), the generator (0 < t < L) or the base rim
-                    # (t >= L), t being the coordinate along the generator, L = R / sin(alpha).
-                    alpha = walls[wi, W_ANGLE]
-                    sa = math.sin(alpha)
-                    ca = math.cos(alpha)
-                    tip_h = big_r * ca / sa
-                    if ra >= tip_h:
-                        overlap = 0.0
-                        nx = 0.0
-                        ny = 0.0
-                        nz = 0.0
-                    else:
-                        t = rho * sa + ra * ca
-                        if t > 0.0 and t < big_r / sa:
-                            # the generator: signed distance rho cos(a) - h sin(a), positive outside (also
-                            # right for a centre inside the tip); the partner lies along (-cos a, sin a)
-                            overlap = ri - (rho * ca - ra * sa)
-                            nx = -ca * ux + sa * ex
-                            ny = -ca * uy + sa * ey
-                            nz = -ca * uz + sa * ez
-                        else:
-                            # apex or base rim: the partner is that point
-                            if t <= 0.0:
-                                dr = -rho
-                                da = -ra
-                            else:
-                                dr = big_r - rho
-                                da = tip_h - ra
-                            dist = math.sqrt(dr * dr + da * da)
-                            overlap = ri - dist
-                            if dist > 0.0:
-                                nx = (dr * ux + da * ex) / dist
-                                ny = (dr * uy + da * ey) / dist
-                                nz = (dr * uz + da * ez) / dist
-                            else:
-                                nx = ex
-                                ny = ey
-                                nz = ez
+            overlap, nx, ny, nz, wvx, wvy, wvz = wall_geometry(walls, wi, x, i, ri)
             if overlap <= 0.0:
                 for d in range(3):
                     wall_ht[i, wi, d] = 0.0

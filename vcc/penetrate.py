@@ -25,7 +25,7 @@ from .walls import ConeTipWall, PlaneWall, ShaftWall
 SERIES_UNITS = {
     "time": "s", "depth": "m", "tip_resistance": "Pa", "sleeve_friction": "Pa", "friction_ratio": "%",
     "tip_force": "N", "sleeve_force": "N", "shaft_force": "N", "tip_contacts": "1", "sleeve_contacts": "1",
-    "top_plate_z": "m", "kinetic_energy": "J", "step": "1",
+    "top_plate_z": "m", "apex_z": "m", "kinetic_energy": "J", "step": "1",
 }
 
 
@@ -150,6 +150,7 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
         rows["tip_contacts"].append(m["tip_contacts"])
         rows["sleeve_contacts"].append(m["sleeve_contacts"])
         rows["top_plate_z"].append(float(top.point[2]))
+        rows["apex_z"].append(float(tip.point[2]))
         rows["kinetic_energy"].append(sim.kinetic_energy())
         for w in chamber:
             c = w.controller
@@ -159,7 +160,7 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
 
     k = 0
     while k < n_steps:
-        if stop is not None and stop():
+        if stop is not None and k % output_every == 0 and stop():   # collective: on a schedule
             out.interrupted = True
             break
         sim.step()

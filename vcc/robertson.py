@@ -814,6 +814,24 @@ def summary(result):
     return "\n".join(lines)
 
 
+def classify_results(path):
+    """Classify the steady part of a vcc results file (HDF5). In the dry chamber qt = qc, u2 = 0 and the
+    vertical stress at the cone is the consolidation stress sigma_v (total = effective)."""
+    from .results import read_series
+
+    s = read_series(path)
+    st = s["steady"]
+    if "depth_from" not in st:
+        raise ValueError(f"{path}: the penetration has no steady state to classify ({st.get('error', 'none')})")
+    sel = (s["depth"] >= float(st["depth_from"])) & (s["tip_resistance"] > 0) & (s["sleeve_friction"] > 0)
+    if sel.sum() < 1:
+        raise ValueError(f"{path}: no steady point with qc > 0 and fs > 0")
+    depth = s["depth"][sel]
+    sv = np.full(depth.shape, float(st["sigma_v"]))
+    return classify_arrays(depth, s["tip_resistance"][sel], s["sleeve_friction"][sel], sigma_v0=sv,
+                           sigma_v0_eff=sv)
+
+
 def _parser():
     p = argparse.ArgumentParser(
         prog="vcc robertson",
@@ -841,16 +859,16 @@ def main(argv=None):
     args = _parser().parse_args(argv)
     src = Path(args.file)
     suffix = src.suffix.lower()
-    if suffix in (".h5", ".hdf5", ".hdf"):
-        print(f"error: {src}: HDF5 results are not supported yet; export the CPT to CSV", file=sys.stderr)
-        return 2
-    if suffix != ".csv":
-        print(f"error: {src}: unsupported file type {suffix or '(none)'!r}; expected .csv", file=sys.stderr)
+    if suffix not in (".csv", ".h5", ".hdf5", ".hdf"):
+        print(f"error: {src}: unsupported file type {suffix or '(none)'!r}; expected .csv or .h5 (vcc results)", file=sys.stderr)
         return 2
     try:
-        data = read_cpt_csv(src)
-        res = classify_cpt(data, unit_weight=args.unit_weight, water_depth=args.water_depth,
-                           a_net=args.a_net)
+        if suffix == ".csv":
+            data = read_cpt_csv(src)
+            res = classify_cpt(data, unit_weight=args.unit_weight, water_depth=args.water_depth,
+                               a_net=args.a_net)
+        else:
+            res = classify_results(src)
     except (OSError, ValueError) as exc:
         print(f"error: {exc}", file=sys.stderr)
         return 2

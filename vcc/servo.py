@@ -137,6 +137,11 @@ class StressServo:
     approach_speed speed towards the material while the wall has no contact [m/s]; default 0.1 max_speed.
     smoothing      low-pass factor beta in [0, 1) of the stress the servo acts on:
                    s <- beta s + (1 - beta) sigma (0: the raw reading, the PFC servo).
+    integral       integral action k_i in [0, 0.05) per step [-]: the speed is G (e + k_i sum e), the sum
+                   of the stress errors e of past steps [Pa]. The PFC P-law alone lags a wall that must keep
+                   moving (a creeping or dilating specimen, a cone pushing grains aside) by about
+                   v k dt / (alpha A); k_i ~ 1e-3 removes that offset over ~1/k_i steps, far slower than the
+                   servo's own loop (~1/alpha steps), so it does not oscillate. 0: the PFC servo.
 
     After each call ``measured_stress`` is the raw stress of that reading [Pa] (None while the area is 0),
     ``stress`` the one acted on (= measured_stress without smoothing; :meth:`at_target` and :meth:`error` use it),
@@ -147,7 +152,7 @@ class StressServo:
     def __init__(self, target_stress: float, area: Optional[float] = None, *,
                  area_fn: Optional[Callable[[Wall], float]] = None, gain_factor: float = 0.5,
                  max_speed: float, tolerance: float = 0.01, approach_speed: Optional[float] = None,
-                 smoothing: float = 0.0):
+                 smoothing: float = 0.0, integral: float = 0.0):
         o = "StressServo"
         if not (_finite_number(target_stress) and target_stress > 0):
             _fail(o, "target_stress", target_stress, "must be a finite compressive stress > 0 [Pa]")
@@ -169,6 +174,10 @@ class StressServo:
             _fail(o, "approach_speed", approach_speed, f"must lie in (0, max_speed = {max_speed}] [m/s]")
         if not (_finite_number(smoothing) and 0.0 <= smoothing < 1.0):
             _fail(o, "smoothing", smoothing, "must lie in [0, 1)")
+        if not (_finite_number(integral) and 0.0 <= integral < 0.05):
+            _fail(o, "integral", integral, "integral action per step must lie in [0, 0.05)")
+        self.integral = float(integral)
+        self.error_sum = 0.0      # sum of the stress errors of past steps [Pa] (integral action)
         self.target_stress = float(target_stress)
         self._area = None if area is None else float(area)
         self.area_fn = area_fn
@@ -235,7 +244,10 @@ class StressServo:
             self.speed = inward * self.approach_speed
             return self.speed
         self.gain = self.gain_factor * a / (k * dt)
-        u = self.gain * (self.stress - self.target_stress)      # PFC sign: > 0 away from the material
+        e = self.stress - self.target_stress
+        u = self.gain * (e + self.integral * self.error_sum)   # PFC sign: > 0 away from the material
+        if abs(u) < self.max_speed:
+            self.error_sum += e          # no wind-up while the speed is capped
         u = max(-self.max_speed, min(self.max_speed, u))
         self.speed = -inward * u
         return self.speed
@@ -256,10 +268,12 @@ class StressServo:
 
     def state(self) -> dict:
         return {"target_stress": self.target_stress, "measured_stress": self.measured_stress,
-                "stress": self.stress}
+                "stress": self.stress, "error_sum": self.error_sum}
 
     def set_state(self, d: dict) -> None:
-        keys = {"target_stress", "measured_stress", "stress"}
+        keys = {"target_stress", "measured_stress", "stress", "error_sum"}
+        if isinstance(d, dict) and set(d) == keys - {"error_sum"}:
+            d = dict(d, error_sum=0.0)     # a checkpoint from before integral action
         if not isinstance(d, dict) or set(d) != keys:
             _fail("StressServo", "state", d, f"a dict with exactly the keys {sorted(keys)}")
         t = d["target_stress"]
@@ -271,6 +285,9 @@ class StressServo:
         self.target_stress = float(t)
         self.measured_stress = None if d["measured_stress"] is None else float(d["measured_stress"])
         self.stress = None if d["stress"] is None else float(d["stress"])
+        if not _finite_number(d["error_sum"]):
+            _fail("StressServo", "state['error_sum']", d["error_sum"], "a finite sum of stress errors [Pa]")
+        self.error_sum = float(d["error_sum"])
 
     def __repr__(self):
         return (f"StressServo(target_stress={self.target_stress!r}, gain_factor={self.gain_factor!r}, "
@@ -283,7 +300,7 @@ class StressServo:
 def boundary_controllers(bc: str, sigma_v: Optional[float], sigma_h: Optional[float], *, plate_area=None,
                          n_rings: int = 1, max_speed: Optional[float] = None, gain_factor: float = 0.5,
                          tolerance: float = 0.01, approach_speed: Optional[float] = None,
-                         smoothing: float = 0.0) -> dict:
+                         smoothing: float = 0.0, integral: float = 0.0) -> dict:
     """Controllers of the chamber walls for boundary condition ``bc`` (REFERENCE.md sec. 2).
 
     ========  =================  ===============
@@ -307,7 +324,7 @@ def boundary_controllers(bc: str, sigma_v: Optional[float], sigma_h: Optional[fl
         _fail(o, "n_rings", n_rings, "an integer >= 1")
     plates, lateral = BOUNDARY_CONDITIONS[bc]
     kw = dict(gain_factor=gain_factor, max_speed=max_speed, tolerance=tolerance, approach_speed=approach_speed,
-              smoothing=smoothing)
+              smoothing=smoothing, integral=integral)
     if "stress" in (plates, lateral) and max_speed is None:
         _fail(o, "max_speed", max_speed, f"{bc} has stress-controlled walls: give a wall speed cap > 0 [m/s]")
     if plates == "stress":

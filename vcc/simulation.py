@@ -1,6 +1,7 @@
 """The step loop: kernels over plain arrays, orchestrated from Python once per step (never per particle)."""
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import math
 import time
@@ -114,6 +115,7 @@ class Simulation:
         i_min = float((inertia * settings.density_scale).min())
         self.mass_min, self.inertia_min = m_min, i_min   # [kg], [kg m^2]: critical time steps of added walls
         rho_min = float((particles.density * settings.density_scale).min())
+        self.rho_min = rho_min
         self.dt_critical = contact.critical_time_step(m_min, self.r_min, self.r_max, i_min, rho_min)
         self.dt = settings.dt
         if self.dt > self.dt_critical:
@@ -162,6 +164,29 @@ class Simulation:
             if wall.contact is not None:
                 scale = np.maximum(scale, wall.contact.force_scale(radius))
         return scale
+
+    def critical_time_step(self) -> float:
+        """Critical time step [s] of the current packing (sizes change in radius expansion) and contact models,
+        the walls' own included."""
+        crit = self.contact.critical_time_step(self.mass_min, self.r_min, self.r_max, self.inertia_min, self.rho_min)
+        for wall in self.walls:
+            if wall.contact is not None:
+                crit = min(crit, wall.contact.critical_time_step(self.mass_min, self.r_min, self.r_max,
+                                                                 self.inertia_min, self.rho_min))
+        return crit
+
+    def set_time_step(self, dt: float) -> None:
+        """Change the time step [s] between steps (after radius expansion the grains are heavier and the
+        stable step longer); refused above the critical time step."""
+        crit = self.critical_time_step()
+        if not (math.isfinite(dt) and 0 < dt <= crit):
+            raise ValueError(f"time step = {dt!r} s is not allowed: must lie in (0, {crit:.4g}] s, the critical "
+                             "time step of the current packing")
+        self.dt_critical = crit
+        self.dt = float(dt)
+        self.settings = dataclasses.replace(self.settings, dt=self.dt)   # what a checkpoint saves
+        if self.settings.v_limit is None:
+            self.v_limit = 0.5 * self.r_min / self.dt
 
     def add_walls(self, walls) -> None:
         """Add walls to a running simulation (the penetrometer after consolidation). They act from the next
@@ -232,7 +257,9 @@ class Simulation:
         s.radius[:n] *= f
         s.mass[:n] *= f**3
         s.inertia[:n] *= f**5
-        lo_hi = self.domain.max_array(np.array([-s.radius[:n].min(initial=np.inf), s.radius[:n].max(initial=0.0)]))
+        lo_hi = self.domain.max_array(np.array([-s.radius[:n].min(initial=np.inf), s.radius[:n].max(initial=0.0),
+                                                -s.mass[:n].min(initial=np.inf), -s.inertia[:n].min(initial=np.inf)]))
+        self.mass_min, self.inertia_min = -float(lo_hi[2]), -float(lo_hi[3])
         self._size_dependent(-float(lo_hi[0]), float(lo_hi[1]))
         self._rebuild()
         self._compute_forces(dt=0.0)

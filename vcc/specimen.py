@@ -149,7 +149,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              local_damping: float = 0.7, max_overlap: float = 0.005, max_growth: float = 0.03,
              min_growth: float = 1e-3, max_stall: int = 20, loosen: float = 0.06, strain_per_step: float = 2e-6, domain=None,
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
-             rotation: str | None = None) -> SpecimenResult:
+             rotation: str | None = None, density_scale: float = 1.0) -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.shape); rotation: the
@@ -171,13 +171,13 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone)
     walls = chamber_walls(loose, n_rings)
     probe = ContactModel(contact.law, friction_during, contact.damping, contact.rolling)
-    m_min = float((4.0 / 3.0 * math.pi * (radii * shrink) ** 3 * spec.density).min())
+    m_min = float((4.0 / 3.0 * math.pi * (radii * shrink) ** 3 * spec.density).min()) * density_scale
     dt = dt_safety * probe.critical_time_step(m_min, float(radii.min() * shrink), float(radii.max()),
                                               0.4 * m_min * float(radii.min() * shrink) ** 2, spec.density)
     if rotation is None:
         rotation = "resisted" if contact.rolling is not None else "free"
     settings = RunSettings(dt=dt, rotation=rotation, local_damping=local_damping,
-                           skin=0.2 * float(radii.min()))
+                           skin=0.2 * float(radii.min()), density_scale=density_scale)
     v = np.zeros_like(x)
     psi, mu_r = (1.0, 0.0) if shape is None else shape(2.0 * radii, rng)
     parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone, v=v, psi=psi, mu_r=mu_r)
@@ -216,6 +216,9 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     n = s.n_local
     target = radii[s.gid[:n] - 1]
     sim.scale_radii(target / s.radius[:n])
+    # the grains are at their final (larger, heavier) size: the stable time step is longer
+    sim.set_time_step(dt_safety * sim.critical_time_step())
+    log.append(f"time step {sim.dt:.4g} s after expansion ({dt_safety} x critical)")
     # isotropic compression to the target porosity (exact: from the chamber's volume)
     solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
     v_target = solid / (1.0 - spec.porosity)

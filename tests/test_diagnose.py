@@ -1,0 +1,427 @@
+"""vcc diagnose: statistics, pipeline, report, CLI; and hidden effects found by the real triaxial simulator.
+
+Two kinds of tests:
+
+* fast tests of the method with **test doubles** (clearly not the physics): an analytic triaxial stand-in
+  (hyperbolic q/p, linear dilation, rotations damped by mu_r) and an analytic virtual CPT -- only to exercise
+  the statistics and the wiring (the CPT path must work with any CPTSimulator callable);
+* slow tests (``@pytest.mark.slow``) where ``vcc.triaxial.run_triaxial`` makes "measured" data with an effect
+  hidden in it (another sample seed + Gaussian noise) and diagnose, starting from a baseline without it, must
+  name the cause, recover its parameter and cut the misfit by more than half; and a null case.
+"""
+from __future__ import annotations
+
+import json
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+import pytest
+
+from vcc import diagnose as dg
+from vcc import measured as ms
+
+
+# ============================================================================================ test doubles
+@dataclass(frozen=True)
+class StandInSpec:
+    """TEST DOUBLE of vcc.triaxial.TriaxialSpec: the fields diagnose varies, nothing else."""
+
+    confining_stress: float = 100e3   # [Pa]
+    friction: float = 0.5             # [-]
+    rotation_preset: str = "free"
+    mu_r: float | None = None         # [-]
+    rolling_a: float = 0.1963         # [-]
+    rolling_b: float = -8.982         # [-]
+    E_mod: float = 4e8                # [Pa]
+    inertial_number: float = 5e-4     # [-]
+    strain_rate: float | None = None  # [1/s]
+    axial_strain_max: float = 0.06    # [-]
+    seed: int = 1
+
+
+@dataclass
+class StandInResult:
+    axial_strain: np.ndarray
+    q: np.ndarray
+    p: np.ndarray
+    stress_ratio: np.ndarray
+    volumetric_strain: np.ndarray
+    mean_rotation_band: float
+    mean_rotation_outside: float
+
+
+def stand_in_run(spec: StandInSpec) -> StandInResult:
+    """TEST DOUBLE of run_triaxial: analytic curves with a seed-dependent sample variability of a few %."""
+    a, b, c = np.random.default_rng(spec.seed).normal(size=3)
+    mu, mur = spec.friction, (spec.mu_r or 0.0)
+    shape = 1.0 - math.exp(-mur / 0.25)
+    rate = math.log10(spec.inertial_number / 5e-4)
+    e = np.linspace(0.0, spec.axial_strain_max, 121)
+    peak = (0.45 + 0.7 * mu) * (1.0 + 0.45 * shape) * (1.0 + 0.02 * a) + 0.12 * rate
+    e50 = 0.004 * math.sqrt(4e8 / spec.E_mod) * (1.0 + 0.03 * c)
+    sr = peak * e / (e50 + e)
+    dil = (0.2 + 0.8 * mu) * (1.0 + 0.6 * shape) * (1.0 + 0.04 * b)
+    ev = 0.5 * e50 * (1.0 - np.exp(-e / e50)) - dil * np.maximum(e - 2 * e50, 0.0)
+    p = spec.confining_stress / (1.0 - sr / 3.0)
+    rot = 0.25 * math.exp(-mur / 0.12) * (1.0 + 0.6 * (mu - 0.5)) * (1.0 + 0.05 * a)
+    return StandInResult(e, sr * p, p, sr, ev, rot, 0.3 * rot)
+
+
+def measured_from(result, name, s3, rng, noise_q=500.0, noise_ev=5e-5, rotation=True):
+    return ms.triaxial_from_arrays(name, result.axial_strain, result.q, result.p, result.volumetric_strain, s3,
+                                   mean_rotation_band=result.mean_rotation_band if rotation else None,
+                                   noise_q=noise_q, noise_eps_v=noise_ev, noise_rotation=0.02, rng=rng,
+                                   source="test: simulated with a hidden effect")
+
+
+def cpt_double(job):
+    """TEST DOUBLE of a virtual CPT (vcc.penetrate does not exist yet): analytic qc(depth), fs(depth) in a
+    chamber job -- qc ~ sigma_m^0.55, up with friction and rolling resistance, BC3 ~ 30 % above BC1, a
+    chamber-size factor, a build-up over the first 5 cone diameters, and seed-dependent +-2 % wiggles."""
+    b, c, s = job.boundary, job.contact, job.shape
+    sm = (b.sigma_v + 2 * b.sigma_h) / 3
+    mur = 0.0 if s.rotation == "free" else (s.mu_r if s.mu_r is not None else 0.4)
+    qc0 = 181e3 * (sm / 1e3) ** 0.55 * (0.55 + c.friction) * (1 + 0.5 * (1 - math.exp(-mur / 0.3)))
+    qc0 *= (1.3 if b.bc == "BC3" else 1.0) * (1.2 / job.chamber.diameter) ** -0.2
+    depth = np.linspace(0.0, job.cone.depth, 80)
+    rng = np.random.default_rng(job.run.seed)
+    wig = 1 + 0.02 * np.sin(depth / 0.05 + rng.uniform(0, 6.28))
+    qc = qc0 * (1 - np.exp(-depth / (5 * job.cone.diameter))) * wig
+    fs = qc * (0.004 + 0.004 * c.friction)
+    return depth, qc, fs
+
+
+def _stand_in_model(**kw):
+    return dg.TriaxialModel(StandInSpec(**kw), run=stand_in_run, name="stand_in")
+
+
+FAST = dg.DiagnoseSettings(grid_points=40, repeats=1, max_fit_runs=3)
+
+
+# ============================================================================================ statistics
+def test_roughness_recovers_white_noise_on_a_smooth_curve():
+    x = np.linspace(0, 1, 400)
+    rng = np.random.default_rng(0)
+    y = np.sin(3 * x) + rng.normal(0, 0.01, x.size)
+    assert dg.roughness_sd(y) == pytest.approx(0.01, rel=0.15)
+    assert dg.roughness_sd(np.sin(3 * x)) < 1e-4
+
+
+def test_tau_white_is_one_and_offset_is_one_dof():
+    rng = np.random.default_rng(1)
+    assert dg._tau(rng.normal(size=400)) < 1.5
+    n = 40
+    assert n / dg._tau(np.full(n, 0.3)) < 2.0          # a constant offset is ~one independent value
+
+
+def test_f_survival_matches_tabulated_quantiles():
+    # chi2_5 0.99 quantile = 15.086 -> F(5, inf) = 3.017; F(10, 10) 0.99 quantile = 4.849
+    assert dg.f_survival(15.086 / 5, 5, math.inf) == pytest.approx(0.01, abs=0.0015)
+    assert dg.f_survival(4.849, 10, 10) == pytest.approx(0.01, abs=0.0015)
+    assert dg.f_survival(1.0, 10, 10) == pytest.approx(0.5, abs=0.03)
+
+
+def test_candidates_are_documented_and_valid():
+    need = {"rolling_resistance", "friction", "lateral_boundary", "chamber_size", "contact_stiffness",
+            "loading_rate"}
+    assert need <= set(dg.CANDIDATES)
+    for c in dg.CANDIDATES.values():
+        assert len(c.rationale) > 60 and c.parameter
+    assert dg.CANDIDATES["lateral_boundary"].kinds == ("cpt",)
+    with pytest.raises(ValueError, match="Candidate.scale"):
+        dg.Candidate("x", "x", "-", "r", ("cpt",), "cubic", 0, 1, step=1)
+    with pytest.raises(ValueError, match="candidate = 'bogus'"):
+        dg.candidate("bogus")
+    with pytest.raises(ValueError, match="DiagnoseSettings.alpha"):
+        dg.DiagnoseSettings(alpha=2.0)
+
+
+def test_bad_input_is_refused():
+    model = _stand_in_model()
+    with pytest.raises(ValueError, match="empty"):
+        dg.diagnose([], model)
+    cpt = ms.read_measured(ms.reference_path())
+    with pytest.raises(ValueError, match="'cpt' data but the model is 'triaxial'"):
+        dg.diagnose([cpt], model)
+    tx = measured_from(stand_in_run(StandInSpec()), "m", 100e3, 0)
+    with pytest.raises(ValueError, match="does not apply to triaxial"):
+        dg.diagnose([tx], model, candidates=["lateral_boundary"])
+    with pytest.raises(ValueError, match="fit_on = 'nope'"):
+        dg.diagnose([tx], model, fit_on="nope")
+
+
+# ============================================================================================ pipeline (double)
+@pytest.mark.parametrize("hidden, value, tol", [
+    ("friction", 0.35, 0.06),
+    ("contact_stiffness", 1e8, 0.25),       # relative tolerance on E_mod
+    ("rolling_resistance", 0.3, 0.1),
+    ("loading_rate", 2e-2, 0.4),            # relative tolerance on the inertial number
+])
+def test_pipeline_names_hidden_effect_with_the_stand_in(hidden, value, tol):
+    model = _stand_in_model()
+    truth = model.set(replace(model.spec, seed=77), hidden, value)
+    meas = measured_from(stand_in_run(truth), "hidden", 100e3, rng=5)
+    d = dg.diagnose([meas], model, settings=FAST)
+    assert d.verdict == "cause", d.summary
+    assert d.cause == hidden, d.summary
+    assert d.confidence > 0.6
+    got = d.fitted["value"]
+    if dg.candidate(hidden).scale == "log":
+        assert abs(math.log(got / value)) < tol, d.summary
+    else:
+        assert abs(got - value) < tol, d.summary
+    t = d.tests[0]
+    assert t.misfit_after < 0.5 * t.misfit_before, d.summary
+    assert d.fitted["fit_runs"] <= FAST.max_fit_runs
+
+
+def test_null_case_with_the_stand_in():
+    model = _stand_in_model()
+    meas = measured_from(stand_in_run(replace(model.spec, seed=91)), "null", 100e3, rng=6)
+    d = dg.diagnose([meas], model, settings=FAST)
+    assert d.verdict == "no significant misfit", d.summary
+    assert d.p_value > FAST.alpha and d.fitted is None
+    assert d.runs == 2          # baseline and the repeat: no sensitivity run is spent
+
+
+def test_none_explains_it_when_the_cause_is_not_a_candidate():
+    """Rolling resistance hidden, only the contact stiffness offered: the stiffness cannot change the peak, the
+    dilation or the rotations of the double, so the verdict must be 'none explains it' and nothing is fitted."""
+    model = _stand_in_model()
+    truth = model.set(replace(model.spec, seed=5), "rolling_resistance", 0.4)
+    meas = measured_from(stand_in_run(truth), "m", 100e3, rng=1)
+    d = dg.diagnose([meas], model, candidates=["contact_stiffness"], settings=FAST)
+    assert d.p_value < FAST.alpha
+    assert d.verdict == "none explains it" and d.cause is None and d.fitted is None, d.summary
+    assert d.ranking[0].score < FAST.min_explained
+    assert "no candidate explains it" in d.summary
+
+
+def test_words_say_what_is_wrong():
+    model = _stand_in_model()
+    truth = model.set(replace(model.spec, seed=5), "rolling_resistance", 0.4)
+    meas = measured_from(stand_in_run(truth), "m", 100e3, rng=1)
+    d = dg.diagnose([meas], model, settings=FAST)
+    w = " ".join(d.tests[0].words_before)
+    # the baseline (free rotation) has less strength, less dilation, more rotation than the 'measured' sample
+    assert "peak q/p" in w and "low" in w
+    assert "dilation too small" in w
+    assert "rotations in the band" in w and "too large" in w
+    # a factor of rotations of the right size: exp(0.4 / 0.12) = 28 in the double
+    ratio = d.tests[0].numbers_before["mean_rotation_band"]
+    assert 10 < ratio["simulated"] / ratio["measured"] < 60
+    after = " ".join(d.tests[0].words_after)
+    assert "peak q/p right" in after
+
+
+def test_held_out_test_is_predicted_and_report_written(tmp_path):
+    model = _stand_in_model()
+    truth = replace(model.spec, friction=0.65)
+    m1 = measured_from(stand_in_run(replace(truth, seed=31)), "s3_100", 100e3, rng=2)
+    m2 = measured_from(stand_in_run(replace(truth, seed=32, confining_stress=300e3)), "s3_300", 300e3, rng=3,
+                       noise_q=1500.0)
+    cache = dg.RunCache(tmp_path / "runs")
+    d = dg.diagnose([m1, m2], model, settings=FAST, cache=cache)
+    assert d.cause == "friction" and abs(d.fitted["value"] - 0.65) < 0.03
+    held = d.tests[1]
+    assert held.role == "held-out" and held.misfit_after < 0.5 * held.misfit_before
+    paths = dg.write_report(d, model, tmp_path / "out")
+    js = json.loads(paths["json"].read_text())
+    assert js["cause"] == "friction" and js["fitted"]["value"] == pytest.approx(d.fitted["value"])
+    assert [t["name"] for t in js["tests"]] == ["s3_100", "s3_300"]
+    assert js["tests"][1]["misfit_after"] < js["tests"][1]["misfit_before"]
+    md = paths["markdown"].read_text()
+    assert "## Candidate causes" in md and "friction" in md
+    for p in paths["png"]:
+        assert p.stat().st_size > 5000
+    # the extended job is a vcc triaxial job (vcc.triaxial.load_job) with the fitted friction
+    from vcc.triaxial import load_job
+    job = load_job(paths["job"])
+    assert job.spec.friction == pytest.approx(d.fitted["value"], rel=1e-12)
+    assert job.spec.confining_stress == model.spec.confining_stress
+    assert job.spec.E_mod == model.spec.E_mod and job.spec.axial_strain_max == model.spec.axial_strain_max
+    again_model = dg.load_model(paths["job"], run=stand_in_run)     # what `vcc diagnose --job` reads
+    assert isinstance(again_model, dg.TriaxialModel) and again_model.spec == job.spec
+    # runs are read back from the cache folder: a second diagnosis simulates nothing
+    again = dg.RunCache(tmp_path / "runs")
+    d2 = dg.diagnose([m1, m2], model, settings=FAST, cache=again)
+    assert again.runs == 0 and d2.fitted["value"] == d.fitted["value"]
+
+
+# ============================================================================================ CPT wiring (double)
+def _small_job(**boundary):
+    from vcc.config import embedded_small_job
+    job = embedded_small_job()
+    return replace(job, boundary=replace(job.boundary, **boundary)) if boundary else job
+
+
+def _cpt_measured(job, name, rng, rel_noise=0.01):
+    depth, qc, fs = cpt_double(job)
+    r = np.random.default_rng(rng)
+    keep = depth > 0.03
+    c = ms.CPTConditions(sigma_v=job.boundary.sigma_v, sigma_h=job.boundary.sigma_h, bc=1)
+    return ms.MeasuredCPT(name=name, depth=depth[keep], qc=qc[keep] * (1 + rel_noise * r.normal(size=keep.sum())),
+                          fs=fs[keep] * (1 + rel_noise * r.normal(size=keep.sum())), conditions=c, synthetic=True)
+
+
+def test_cpt_path_finds_a_hidden_friction_with_any_simulator(tmp_path):
+    base = _small_job()
+    model = dg.CPTModel(base, cpt_double, name="small")
+    truth = replace(base, contact=replace(base.contact, friction=0.45), run=replace(base.run, seed=9))
+    meas = _cpt_measured(truth, "cpt_hidden", 4)
+    d = dg.diagnose([meas], model, candidates=["friction", "rolling_resistance", "chamber_size",
+                                               "lateral_boundary"], settings=FAST)
+    assert d.cause == "friction", d.summary
+    assert abs(d.fitted["value"] - 0.45) < 0.03
+    assert d.tests[0].misfit_after < 0.5 * d.tests[0].misfit_before
+    w = " ".join(d.tests[0].words_before)
+    assert "qc" in w and "high" in w        # mu 0.60 baseline vs 0.45 truth: the simulation is too strong
+    paths = dg.write_report(d, model, tmp_path)
+    from vcc.config import load_job
+    job = load_job(paths["job"])            # the extended chamber job is a valid vcc job
+    assert job.contact.friction == pytest.approx(d.fitted["value"])
+
+
+def test_cpt_words_against_the_ticino_reference():
+    """A virtual CPT whose qc is uniformly ~35 % low against the (synthetic) Ticino reference: the words say
+    so. The double's qc is scaled to be 0.65 x the reference at depth (a wiring check of the words)."""
+    ref = ms.read_measured(ms.reference_path())
+    job = _small_job()
+
+    def low(j):
+        d = np.linspace(0.05, 0.75, 60)
+        return d, np.full(d.size, 0.65 * ref.qc[0]), None
+    model = dg.CPTModel(job, low)
+    d = dg.diagnose([ref], model, candidates=["friction"], settings=replace(FAST, repeats=0))
+    w = d.tests[0].words_before
+    assert any(s.startswith("qc 35 % low at every depth") for s in w), w
+    assert d.tests[0].numbers_before["qc_relative_error"] == pytest.approx(-0.35, abs=1e-9)
+
+
+def test_cli_diagnose_cpt(tmp_path):
+    base = _small_job()
+    truth = replace(base, boundary=replace(base.boundary, bc="BC3"), run=replace(base.run, seed=3))
+    meas = _cpt_measured(truth, "bc3_like", 8)
+    f = ms.write_measured(meas, tmp_path / "m.csv")
+    jobfile = tmp_path / "job.toml"
+    jobfile.write_text(dg.toml_dumps(base.to_dict()))
+    rc = dg.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o"), "--cpt-simulator",
+                  "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary"])
+    assert rc == 0
+    js = json.loads((tmp_path / "o" / "diagnosis.json").read_text())
+    assert js["verdict"] == "cause" and js["cause"] == "lateral_boundary" and js["fitted"]["value"] == 3
+    assert (tmp_path / "o" / "diagnosis.md").is_file() and (tmp_path / "o" / "extended_job.toml").is_file()
+    # in the double, BC3 and a larger chamber both scale qc and fs alike: with both candidates the two must come
+    # out on top with a low confidence (their sensitivity directions are parallel), not a confident pick
+    rc = dg.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o3"), "--cpt-simulator",
+                  "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary,chamber_size"])
+    js = json.loads((tmp_path / "o3" / "diagnosis.json").read_text())
+    assert rc == 0 and js["confidence"] < 0.75, js["summary"]
+    assert {r["name"] for r in js["ranking"][:2]} == {"lateral_boundary", "chamber_size"}
+    # bad input: exit 2 with a message
+    assert dg.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o2")]) == 2
+
+
+# ============================================================================================ hidden effects (real)
+# The real simulator (vcc.triaxial.run_triaxial). A small dense sample, sheared fast but still quasi-static:
+# 500 grains (sample-to-sample scatter of q/p ~5 %: fewer grains make the friction effect drown in it), 5 %
+# axial strain, I = 3e-3, dt_safety 0.3 (density scaling would not help: at a fixed inertial number the
+# number of steps does not depend on it). One baseline with rolling resistance mu_r = 0.1, so that friction
+# matters (with free rotation spheres roll and friction barely shows).
+REAL_SPEC = dict(n_particles=500, axial_strain_max=0.05, inertial_number=3e-3, n_records=60, hold_steps=500,
+                 seed=1, friction=0.5, mu_r=0.1, stress_tolerance=0.02, unbalanced_limit=0.02, dt_safety=0.3)
+REAL = dg.DiagnoseSettings(repeats=2, max_fit_runs=3)
+MEASURED_SEED = 7          # the "measured" sample is another sample than the baseline's (seed 1)
+# hidden effect: (candidate, spec change, true value, 'abs' tolerance or 'factor' tolerance) -- each tolerance
+# catches a factor-2 error in the recovered parameter
+HIDDEN = {
+    "friction": ("friction", {"friction": 0.25}, 0.25, ("abs", 0.10)),
+    "rolling": ("rolling_resistance", {"mu_r": 0.3}, 0.3, ("abs", 0.10)),
+    "stiffness": ("contact_stiffness", {"E_mod": 5e7}, 5e7, ("factor", 1.5)),
+    "rate": ("loading_rate", {"inertial_number": 3e-2}, 3e-2, ("factor", 1.5)),
+}
+
+
+def _measured_run(spec, name, rng=11):
+    """'Measured' data: the real simulator with the hidden effect, plus Gaussian noise (1 % of p0 on q, 1e-4
+    on eps_v, 2 % on the rotation)."""
+    from vcc.triaxial import run_triaxial
+    r = run_triaxial(spec)
+    return ms.triaxial_from_arrays(name, r.axial_strain, r.q, r.p, r.volumetric_strain, spec.confining_stress,
+                                   mean_rotation_band=r.mean_rotation_band, noise_q=0.01 * spec.confining_stress,
+                                   noise_eps_v=1e-4, noise_rotation=0.02, rng=rng,
+                                   source=f"vcc.triaxial seed {spec.seed}, hidden effect, + noise")
+
+
+@pytest.fixture(scope="module")
+def real():
+    """The shared runs: baseline, two repeats (other seeds) and two sensitivity runs per candidate, once."""
+    import time
+    from types import SimpleNamespace
+    from vcc.triaxial import TriaxialSpec
+    spec = TriaxialSpec(**REAL_SPEC)
+    model = dg.TriaxialModel(spec, name="tx500")
+    cache = dg.RunCache()
+    t0 = time.perf_counter()
+    null = _measured_run(replace(spec, seed=MEASURED_SEED), "null")
+    dg.precompute([null], model, settings=REAL, cache=cache)
+    print(f"\n[diagnose] shared runs: {cache.runs} runs, {time.perf_counter() - t0:.1f} s")
+    return SimpleNamespace(spec=spec, model=model, cache=cache, null=null)
+
+
+def _report(case, d, seconds, truth=None):
+    t = d.tests[0]
+    f = d.fitted or {}
+    print(f"\n[diagnose] {case}: {seconds:.1f} s, {d.runs} new runs; verdict {d.verdict!r}, cause {d.cause}, "
+          f"confidence {d.confidence:.2f}, p {d.p_value:.2g}; fitted {f.get('parameter')} = {f.get('value')} "
+          f"(true {truth}); misfit " + "; ".join(f"{x.name} [{x.role}] {x.misfit_before:.2f} -> {x.misfit_after}"
+                                              for x in d.tests))
+    for r in d.ranking:
+        print(f"[diagnose]    {r.name}: predicted {r.predicted:.2f}, fitted {r.fitted}")
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("case", list(HIDDEN))
+def test_hidden_effect_is_found_by_the_real_simulator(real, case):
+    import time
+    cand, change, truth, (kind, tol) = HIDDEN[case]
+    t0 = time.perf_counter()
+    meas = _measured_run(replace(real.spec, seed=MEASURED_SEED, **change), f"hidden_{case}")
+    tests = [meas]
+    if case == "friction":    # and a held-out test at another confining stress, another sample
+        tests.append(_measured_run(replace(real.spec, seed=MEASURED_SEED + 1, confining_stress=200e3, **change),
+                                   "hidden_friction_200kPa", rng=12))
+    d = dg.diagnose(tests, real.model, settings=REAL, cache=real.cache)
+    _report(case, d, time.perf_counter() - t0, truth)
+    assert d.p_value < REAL.alpha, d.summary
+    assert d.cause == cand and d.verdict == "cause", d.summary
+    assert d.confidence >= REAL.min_confidence
+    got = d.fitted["value"]
+    if kind == "abs":
+        assert abs(got - truth) < tol, d.summary
+    else:
+        assert 1 / tol < got / truth < tol, d.summary
+    fit = d.tests[0]
+    assert fit.misfit_after < 0.5 * fit.misfit_before, d.summary
+    assert d.fitted["fit_runs"] <= REAL.max_fit_runs
+    if case == "friction":
+        held = d.tests[1]
+        assert held.role == "held-out" and held.misfit_after < held.misfit_before, d.summary
+    if case == "rolling":
+        # the baseline has less rolling resistance than the sample: weaker, less dilatant, rotating more
+        w = " ".join(fit.words_before)
+        assert "peak q/p" in w and "low" in w and "dilation too small" in w, w
+        assert "rotations in the band" in w and "too large" in w, w
+
+
+@pytest.mark.slow
+def test_null_case_with_the_real_simulator(real):
+    """Another sample of the baseline's own model: no significant misfit, nothing fitted, no new run."""
+    import time
+    t0 = time.perf_counter()
+    d = dg.diagnose([real.null], real.model, settings=REAL, cache=real.cache)
+    _report("null", d, time.perf_counter() - t0)
+    assert d.verdict == "no significant misfit", d.summary
+    assert d.p_value > REAL.alpha and d.fitted is None and d.runs == 0
+    assert d.tests[0].misfit_before < 2.0

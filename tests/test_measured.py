@@ -1,0 +1,137 @@
+"""Measured-data files (vcc.measured): format, units, errors naming line and column, the Ticino reference."""
+import math
+
+import numpy as np
+import pytest
+
+from vcc import measured as m
+from vcc import ticino
+
+CPT_TEXT = """\
+# a chamber CPT
+# type = cpt
+# name = t1
+# sigma_v = 122 [kPa]
+# sigma_h = 54 [kPa]
+# dr = 0.9
+# bc = BC3
+# cone_diameter = 35.6 [mm]
+# chamber_diameter = 1.2 [m]
+depth [cm],qc [MPa],fs [kPa]
+10,20.0,100
+20,21.0,
+30,22.5,110
+"""
+
+TX_TEXT = """\
+# type = triaxial
+# name = tx1
+# sigma3 = 100 [kPa]
+# mean_rotation_band = 0.2 [rad]
+eps_a [%],q [kPa],eps_v [%]
+0,0,0
+1,150,0.2
+2,200,-0.5
+"""
+
+
+def test_cpt_units_and_missing_fs(tmp_path):
+    d = m.loads_measured(CPT_TEXT)
+    assert d.kind == "cpt" and d.name == "t1"
+    np.testing.assert_allclose(d.depth, [0.1, 0.2, 0.3])          # cm -> m
+    np.testing.assert_allclose(d.qc, [20e6, 21e6, 22.5e6])         # MPa -> Pa
+    assert d.fs[0] == pytest.approx(100e3) and math.isnan(d.fs[1])  # empty cell = not measured
+    c = d.conditions
+    assert (c.sigma_v, c.sigma_h, c.bc, c.dr) == (122e3, 54e3, 3, 0.9)
+    assert c.cone_diameter == pytest.approx(0.0356) and c.rd == pytest.approx(1.2 / 0.0356)
+    # round trip through the writer
+    p = m.write_measured(d, tmp_path / "x.csv")
+    e = m.read_measured(p)
+    np.testing.assert_allclose(e.qc, d.qc, rtol=1e-9)
+    np.testing.assert_allclose(e.fs, d.fs, rtol=1e-9, equal_nan=True)
+    assert e.conditions == d.conditions
+
+
+def test_triaxial_p_from_sigma3_and_percent_strain(tmp_path):
+    d = m.loads_measured(TX_TEXT)
+    assert d.kind == "triaxial"
+    np.testing.assert_allclose(d.axial_strain, [0, 0.01, 0.02])
+    np.testing.assert_allclose(d.volumetric_strain, [0, 0.002, -0.005])
+    # drained compression at constant sigma3: p = sigma3 + q / 3
+    np.testing.assert_allclose(d.p, [100e3, 150e3, 100e3 + 200e3 / 3])
+    np.testing.assert_allclose(d.stress_ratio, d.q / d.p)
+    assert d.mean_rotation_band == pytest.approx(0.2)
+    e = m.read_measured(m.write_measured(d, tmp_path / "t.csv"))
+    np.testing.assert_allclose(e.p, d.p, rtol=1e-9)
+    assert e.conditions.confining_stress == pytest.approx(100e3)
+
+
+@pytest.mark.parametrize("bad, line, col, words", [
+    (CPT_TEXT.replace("21.0,", "21.x,"), 12, 2, "cannot read '21.x'"),
+    (CPT_TEXT.replace("sigma_v = 122 [kPa]", "sigma_v = 122 [kg]"), 4, 17, "unit [kg]"),
+    (CPT_TEXT.replace("qc [MPa]", "qc [m]"), 10, 2, "unit [m]"),
+    (CPT_TEXT.replace("qc [MPa]", "qx [MPa]"), 10, 2, "unknown column 'qx'"),
+    (CPT_TEXT.replace("30,22.5,110", "30,22.5"), 13, 3, "2 cells, expected 3"),
+    (CPT_TEXT.replace("20,21.0,", "20,,"), 12, 2, "column 'qc' is empty"),
+    (CPT_TEXT.replace("bc = BC3", "bc = BC7"), 7, 8, "allowed BC1"),
+    (CPT_TEXT.replace("30,22.5", "15,22.5"), 13, 1, "depths must increase"),
+    (CPT_TEXT.replace("# dr = 0.9", "# d r = 0.9"), 6, 1, "cannot read metadata"),
+])
+def test_bad_files_name_line_and_column(bad, line, col, words):
+    with pytest.raises(m.MeasuredDataError) as e:
+        m.loads_measured(bad, source="f.csv")
+    assert e.value.line == line and e.value.column == col, str(e.value)
+    assert words in str(e.value) and f"line {line}, column {col}" in str(e.value)
+
+
+def test_missing_metadata_is_named():
+    with pytest.raises(m.MeasuredDataError, match="'sigma_h' is missing"):
+        m.loads_measured(CPT_TEXT.replace("# sigma_h = 54 [kPa]\n", ""))
+    with pytest.raises(m.MeasuredDataError, match="metadata 'type' is missing"):
+        m.loads_measured(CPT_TEXT.replace("# type = cpt\n", ""))
+    with pytest.raises(m.MeasuredDataError, match="'p' or 'sigma3'"):
+        m.loads_measured(TX_TEXT.replace("# sigma3 = 100 [kPa]\n", ""))
+
+
+def test_ticino_reference_is_the_published_correlation():
+    """The shipped file holds Jamiolkowski et al. (2003) / CF (Jamiolkowski 2001) computed here from the
+    formulas by hand (not through vcc.ticino), and is labelled synthetic."""
+    for key, (sv, sh) in {"bc1_122": (122e3, 54e3), "bc1_212": (212e3, 88e3), "bc1_313": (313e3, 133e3)}.items():
+        d = m.read_measured(m.reference_path(key))
+        assert d.synthetic and "SYNTHETIC-FROM-CORRELATION" in d.source
+        sm = (sv + 2 * sh) / 3
+        pa = 100e3
+        q_field = pa * 24.94 * (sm / pa) ** 0.46 * math.exp(2.96 * 0.90)
+        cf = 0.090 * 90.0 ** 0.624                   # Rd = 33.6 row of the 2001 table
+        np.testing.assert_allclose(d.qc, q_field / cf, rtol=1e-8)
+        # the Baldi (1986) chamber forms lie within 2.5 sd of it (the sd is their spread)
+        qb = 181e3 * (sm / 1e3) ** 0.55 * math.exp(2.61 * 0.9)
+        assert abs(qb - d.qc[0]) < 2.5 * d.qc_sd[0]
+        assert 0.01 < d.qc_sd[0] / d.qc[0] < 0.10
+        assert d.fs is None and d.conditions.bc == 1 and d.conditions.sigma_v == pytest.approx(sv)
+    # the 122 kPa state: about 21 MPa (REFERENCE check values put 20 MPa at Dr ~ 0.7-0.8 for 200 kPa)
+    d = m.read_measured(m.reference_path())
+    assert 15e6 < d.qc[0] < 30e6
+
+
+def test_shipped_reference_matches_the_builder(tmp_path):
+    out = m.write_ticino_references(tmp_path)
+    for p in out:
+        assert p.read_text() == (m.DATA_DIR / p.name).read_text()
+
+
+def test_reference_refuses_other_bc():
+    with pytest.raises(ValueError, match="BC1 only"):
+        m.ticino_reference_cpt(122e3, 54e3, bc=3)
+    # and vcc.ticino agrees there is no BC3 correction
+    with pytest.raises(ValueError):
+        ticino.expected_chamber_qc(122e3, 54e3, 0.9, 33.6, bc=3)
+
+
+def test_triaxial_from_arrays_adds_noise_of_the_stated_size():
+    e = np.linspace(0, 0.05, 2001)
+    q = 100e3 * e / (0.005 + e)
+    d = m.triaxial_from_arrays("n", e, q, 100e3 + q / 3, 0 * e, 100e3, noise_q=1e3, noise_eps_v=1e-4, rng=3)
+    assert np.std(d.q - q) == pytest.approx(1e3, rel=0.1)
+    np.testing.assert_allclose(d.p - 100e3, d.q / 3, rtol=1e-12)
+    assert np.std(d.volumetric_strain) == pytest.approx(1e-4, rel=0.1)

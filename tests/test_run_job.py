@@ -1,0 +1,98 @@
+"""`vcc run JOB` end to end on a tiny chamber: generate, consolidate, penetrate; the results file, the
+pictures, the VTK files and the Robertson chart; the same numbers on 1 and 2 ranks."""
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_mpi import mpiexec
+
+TINY = Path(__file__).resolve().parent / "data" / "tiny_chamber.toml"
+ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+
+
+def vcc_run(ranks, out):
+    cmd = [sys.executable, "-m", "vcc.cli", "run", str(TINY), "--out", str(out)]
+    if ranks > 1:
+        cmd = [mpiexec(), "--oversubscribe", "-n", str(ranks)] + cmd
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200, env=ENV)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    return proc, json.loads((out / "tiny_chamber_summary.json").read_text())
+
+
+@pytest.fixture(scope="module")
+def serial(tmp_path_factory):
+    out = tmp_path_factory.mktemp("run1")
+    proc, summary = vcc_run(1, out)
+    return out, proc, summary
+
+
+@pytest.mark.slow
+def test_run_writes_a_self_describing_results_file(serial):
+    import h5py
+
+    from vcc.config import load_job, loads_job
+    out, proc, s = serial
+    path = out / "tiny_chamber_results.h5"
+    with h5py.File(path) as f:
+        assert f.attrs["format"] == "vcc-results" and f.attrs["complete"] == 1
+        assert loads_job(f.attrs["job_toml"]) == load_job(TINY)          # the job, echoed
+        series = f["penetration/series"]
+        for name, unit in (("depth", "m"), ("tip_resistance", "Pa"), ("sleeve_friction", "Pa"), ("time", "s")):
+            assert series[name].attrs["unit"] == unit
+        depth = series["depth"][()]
+        assert depth[-1] == pytest.approx(0.03, rel=0.02)
+        assert np.all(np.diff(depth) > 0)
+        assert set(f["fields"]) == {"depth_0.0150m", "end"}
+        fz = f["fields/end"]
+        assert fz["sigma_zz"].attrs["unit"] == "Pa" and fz["sigma_zz"].ndim == 2
+        assert set(f["particles"]) >= {"consolidated", "end"}
+        assert f["particles/end/x"].attrs["unit"] == "m"
+        assert f["penetration/steady"].attrs["qc"] > 0
+    # the steady qc is the mean of the series over its range
+    st = s["steady"]
+    with h5py.File(path) as f:
+        d = f["penetration/series/depth"][()]
+        q = f["penetration/series/tip_resistance"][()]
+    sel = (d >= st["depth_from"]) & (d <= st["depth_to"])
+    assert st["qc"] == pytest.approx(q[sel].mean(), rel=1e-12)
+    assert "steady qc" in proc.stdout and "Ticino chamber correlation" in proc.stdout
+
+
+@pytest.mark.slow
+def test_run_draws_pictures_and_writes_vtk(serial):
+    out, _, s = serial
+    for name in ("profile.png", "stress_maps.png", "specimen_zones.png", "specimen_mu_r.png", "robertson.png",
+                 "particles.vtp", "fields.vts", "cone.vtp", "robertson.csv"):
+        p = out / f"tiny_chamber_{name}"
+        assert p.is_file() and p.stat().st_size > 1000, p
+
+
+@pytest.mark.slow
+def test_robertson_reads_the_results_file(serial, tmp_path):
+    from vcc import robertson
+    out, _, _ = serial
+    assert robertson.main([str(out / "tiny_chamber_results.h5"), "--out", str(tmp_path)]) == 0
+    rows = (tmp_path / "tiny_chamber_results_robertson.csv").read_text().splitlines()
+    assert len(rows) > 2
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_two_ranks_give_the_same_numbers(serial, tmp_path):
+    import h5py
+    out1, _, s1 = serial
+    _, s2 = vcc_run(2, tmp_path)
+    assert s2["ranks"] == 2
+    assert s2["checksum"] == s1["checksum"]
+    assert s2["steady"] == s1["steady"]
+    with h5py.File(out1 / "tiny_chamber_results.h5") as a, h5py.File(tmp_path / "tiny_chamber_results.h5") as b:
+        for name in a["penetration/series"]:
+            np.testing.assert_array_equal(a["penetration/series"][name][()], b["penetration/series"][name][()],
+                                          err_msg=name)
+        for name in a["fields/end"]:
+            np.testing.assert_array_equal(a["fields/end"][name][()], b["fields/end"][name][()], err_msg=name)
