@@ -45,9 +45,9 @@ def test_run_writes_a_self_describing_results_file(serial):
         for name, unit in (("depth", "m"), ("tip_resistance", "Pa"), ("sleeve_friction", "Pa"), ("time", "s")):
             assert series[name].attrs["unit"] == unit
         depth = series["depth"][()]
-        assert depth[-1] == pytest.approx(0.03, rel=0.02)
+        assert depth[-1] == pytest.approx(0.05, rel=0.02)
         assert np.all(np.diff(depth) > 0)
-        assert set(f["fields"]) == {"depth_0.0150m", "end"}
+        assert set(f["fields"]) == {"depth_0.0250m", "end"}
         fz = f["fields/end"]
         assert fz["sigma_zz"].attrs["unit"] == "Pa" and fz["sigma_zz"].ndim == 2
         assert set(f["particles"]) >= {"consolidated", "end"}

@@ -225,6 +225,13 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
             vtk.render_specimen_png(p, cons["x"], cons["radius"], cons["mu_r"],
                                     title=f"{name}: rolling friction mu_r")
             out.append(p)
+            if np.any(cons["mu_r"] > 0):
+                from .shape import plot_histograms
+
+                p = os.path.join(out_dir, f"{name}_shape_histograms.png")
+                plot_histograms(cons["psi"], cons["mu_r"], p, title=f"{name}: sphericity and rolling friction "
+                                f"of the {len(cons['psi'])} grains")
+                out.append(p)
         p = os.path.join(out_dir, f"{name}_rotation_end.png")
         plots.plot_specimen_slice(p, snap["x"], snap["radius"], rot,
                                   title=f"{name}: particle rotation after penetration [rad]")
@@ -236,11 +243,15 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     if steady is not None:
         from .robertson import classify_results, plot_charts, write_csv
 
-        res = classify_results(results_path)
-        p = os.path.join(out_dir, f"{name}_robertson.png")
-        plot_charts(res, p, title=f"{name}: steady penetration")
-        write_csv(res, os.path.join(out_dir, f"{name}_robertson.csv"))
-        out.append(p)
+        try:
+            res = classify_results(results_path)
+        except ValueError as exc:       # e.g. no sleeve in the sand yet: say so, keep the other pictures
+            print(f"vcc: no Robertson chart: {exc}")
+        else:
+            p = os.path.join(out_dir, f"{name}_robertson.png")
+            plot_charts(res, p, title=f"{name}: steady penetration")
+            write_csv(res, os.path.join(out_dir, f"{name}_robertson.csv"))
+            out.append(p)
     return out
 
 

@@ -6,7 +6,8 @@ constant speed. The top plate gets an opening that is always exactly the penetro
 the plate, so no grain can leave between them. The chamber servos keep acting (BC1-BC4).
 
 Measured every step and averaged over each output interval: the axial force on the tip and on the
-sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_s), x 360/sector), the number of grains
+sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_e), x 360/sector, with L_e the sleeve's
+length below the top plate, at most its length; NaN until half a diameter of it is in), the number of grains
 touching the tip, the wall stresses and the kinetic energy. Depth is the apex's travel below the top
 surface at the start of the stage.
 """
@@ -25,7 +26,7 @@ from .walls import ConeTipWall, PlaneWall, ShaftWall
 SERIES_UNITS = {
     "time": "s", "depth": "m", "tip_resistance": "Pa", "sleeve_friction": "Pa", "friction_ratio": "%",
     "tip_force": "N", "sleeve_force": "N", "shaft_force": "N", "tip_contacts": "1", "sleeve_contacts": "1",
-    "top_plate_z": "m", "apex_z": "m", "kinetic_energy": "J", "step": "1",
+    "top_plate_z": "m", "apex_z": "m", "sleeve_embedded": "m", "kinetic_energy": "J", "step": "1",
 }
 
 
@@ -140,8 +141,12 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
         rows["step"].append(sim.step_count)
         rows["depth"].append(d)
         qc = float(tip_resistance(m["tip_force"], pen.diameter, sector))
-        fs = float(sleeve_friction(m["sleeve_force"], pen.diameter, pen.sleeve_length, sector)) \
-            if sleeve is not None else float("nan")
+        # the sleeve's embedded length: a sleeve longer than the penetration touches grains only below the
+        # plate, and fs is the shear stress on the area that carries it
+        embedded = min(pen.sleeve_length, max(0.0, float(top.point[2]) - float(tip.point[2]) - pen.tip_height))
+        fs = float(sleeve_friction(m["sleeve_force"], pen.diameter, embedded, sector)) \
+            if sleeve is not None and embedded > 0.5 * pen.diameter else float("nan")
+        rows["sleeve_embedded"].append(embedded)
         rows["tip_resistance"].append(qc)
         rows["sleeve_friction"].append(fs)
         rows["friction_ratio"].append(100.0 * fs / qc if qc > 0 else float("nan"))
