@@ -58,7 +58,8 @@ def main(argv=None):
         out.update({"checksum_after_cone": sim.checksum(), "inside_penetrometer": inside,
                     "min_gap_over_radius": float(sim.domain.max(float(-(gap / s.radius[:n]).min()))),
                     "penetration_steps": pr.steps, "penetration_seconds": pr.seconds,
-                    "series": {k: v.tolist() for k, v in pr.series.items()}})
+                    "series": {k: v.tolist() for k, v in pr.series.items()},
+                    "wall_stress_during": {k: v.tolist() for k, v in pr.wall_stress.items()}})
     if sim.domain.rank == 0:
         text = json.dumps(out)
         if args.out:

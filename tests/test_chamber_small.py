@@ -64,8 +64,11 @@ def test_cone_enters_the_consolidated_chamber(bc1_serial):
     first, last = sum(s["tip_resistance"][: n // 4]) / (n // 4), sum(s["tip_resistance"][-n // 4:]) / (n // 4)
     assert last > 2.0 * first and last > 1e5          # builds up; > 100 kPa at 100 kPa confinement
     assert max(s["tip_contacts"]) >= 3
-    # the cone pushes the plate's grains aside; the servo keeps sigma_v
-    assert min(s["top_plate_z"]) > 0.0
+    # the top plate is the cone's reaction (held still); the base servo keeps sigma_v
+    assert len(set(s["top_plate_z"])) == 1
+    bottom = r["wall_stress_during"]["bottom"]
+    late = bottom[len(bottom) // 2:]
+    assert abs(sum(late) / len(late) / 100e3 - 1.0) < 0.03
 
 
 @pytest.mark.mpi

@@ -585,6 +585,10 @@ class Boundary(_Section):
     sigma_v: float = _f("pressure", doc="vertical consolidation stress [Pa]", gt=0.0)
     sigma_h: float = _f("pressure", doc="horizontal consolidation stress [Pa]", gt=0.0)
     rings: int = _f("int", 1, doc="lateral wall split into this many independently servoed rings [-]", ge=1)
+    top_during_penetration: str = _f("str", "fixed", doc="the top plate while the cone goes in: 'fixed' (the "
+                                     "reaction of the cone's push, as the lab chamber's top; the base piston "
+                                     "keeps sigma_v) or 'bc' (as the boundary condition says)",
+                                     choices=("fixed", "bc"))
 
     def _check(self):
         k = self.sigma_h / self.sigma_v

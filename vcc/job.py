@@ -108,7 +108,8 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
         pr = penetrate(sim, pen, job.cone.depth, sector=sector, output_every=job.run.output_every,
                        field_depths=depths, fields_fn=fields_fn, progress=progress,
                        stop=lambda: sim.domain.any(flag.signum is not None), d50_near=d50_0,
-                       mean_stress=p_mean, density=job.sand.density * job.run.density_scale)
+                       mean_stress=p_mean, density=job.sand.density * job.run.density_scale,
+                       hold_top=job.boundary.top_during_penetration == "fixed")
     finally:
         flag.restore()
     write_checkpoint(sim, final)

@@ -100,8 +100,14 @@ class _Accumulator:
 
 def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, output_every: int = 200,
               field_depths=(), fields_fn=None, progress=None, stop=None, d50_near: float | None = None,
-              mean_stress: float | None = None, density: float | None = None) -> PenetrationResult:
+              mean_stress: float | None = None, density: float | None = None,
+              hold_top: bool = True) -> PenetrationResult:
     """Push ``pen`` from the top plate to ``depth`` [m] below it; returns the PenetrationResult.
+
+    ``hold_top``: the top plate stops (a zero-displacement wall that still reports its stress) while the
+    cone goes in. Both plates at sigma_v cannot balance the cone's push (F_bottom = F_top + F_cone): two
+    servos at the same target would let the specimen translate down with the cone. As in the lab chamber,
+    the top is the reaction and the base keeps sigma_v.
 
     ``fields_fn(sim, label)`` (optional) is called when the tip passes each of ``field_depths`` [m] and at
     the end; its return value is stored under the label. ``stop()`` -> True ends the stage early (a signal);
@@ -113,6 +119,13 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
     if "top" not in planes:
         raise ValueError("penetrate: the simulation has no plane wall named 'top' to enter through")
     top = planes["top"]
+    if hold_top and top.controller is not None:
+        from .servo import FixedWall
+
+        old = top.controller
+        area = getattr(old, "area_fn", None)
+        top.controller = FixedWall(area_fn=area) if area is not None else FixedWall(area=getattr(old, "area", None))
+        top.normal_speed = 0.0
     chamber = [w for w in sim.walls]
     z_surface = float(top.point[2])
     apex0 = np.array([float(top.point[0]), float(top.point[1]), z_surface])
