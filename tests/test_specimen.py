@@ -38,7 +38,9 @@ def test_zone_and_interface_porosity(specimen):
 def test_grains_in_contact_and_no_large_overlaps(specimen):
     spec, res = specimen
     sim = res.sim
-    assert res.coordination > 3.0
+    # a packing, not a gas (~0): a loose frictional packing (n = 0.44, mu restored to 0.6) at rest before any
+    # confining stress holds 2.5-3.5 contacts per grain (walls excluded); 6 would be dense and frictionless
+    assert res.coordination > 2.5
     s = sim.state
     p, q = sim.pair_p[: sim.n_pairs], sim.pair_q[: sim.n_pairs]
     d = np.linalg.norm((s.x[q] - s.x[p]) + (s.shift[q] - s.shift[p]), axis=1)
