@@ -42,6 +42,9 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, gid,
     inv_q[i] is the inverse force quantum of owned particle i [1/N]; bad is -1, or the row of a particle with
     a contact force beyond the fixed-point range (a runaway).
     """
+    # The pair geometry is written out here rather than in a shared inline helper (vcc.fields repeats it, and
+    # tests/test_fields.py checks the two agree): factored into a tuple-returning njit(inline="always")
+    # function the benchmark ran 27 % slower (4.68 M -> 3.43 M particle-steps/s, same checksum, 2026-12-14).
     n_contacts = 0
     bad = -1
     for k in range(k0, k1):
