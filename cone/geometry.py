@@ -77,6 +77,11 @@ class Penetrometer:
         s = h + self.sleeve_length
         return {"tip": (0.0, h), "sleeve": (h, s), "shaft": (s, s + self.shaft_length)}
 
+    def embedded_sleeve_length(self, apex_below_plate: float) -> float:
+        """Length [m] of the sleeve below a plane ``apex_below_plate`` [m] above the apex (the part in the
+        sand): 0 until the tip is in, at most ``sleeve_length``. fs is the shear stress on that area."""
+        return min(self.sleeve_length, max(0.0, apex_below_plate - self.tip_height))
+
     def opening_radius(self, apex_below_plate: float) -> float:
         """Radius [m] of the penetrometer's cross-section at a plane ``apex_below_plate`` [m] above the apex:
         the top plate's opening, so that it closes exactly around the cone (no gap for grains to leave by)."""

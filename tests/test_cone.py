@@ -56,6 +56,10 @@ def test_penetrometer_geometry_of_the_standard_cone():
     assert pen.opening_radius(-1.0) == 0.0
     assert pen.opening_radius(0.5 * pen.tip_height) == pytest.approx(0.5 * pen.radius)
     assert pen.opening_radius(10.0) == pen.radius
+    # fs divides by the sleeve length in the sand: nothing until the tip is in, then depth - tip, then all of it
+    assert pen.embedded_sleeve_length(0.5 * pen.tip_height) == 0.0
+    assert pen.embedded_sleeve_length(pen.tip_height + 0.05) == pytest.approx(0.05)
+    assert pen.embedded_sleeve_length(1.0) == pen.sleeve_length
 
 
 @pytest.mark.parametrize("field,value", [("diameter", 0.0), ("apex_angle", math.pi), ("kn", -1.0),

@@ -537,3 +537,33 @@ def test_adaptive_gain_column_insensitive_to_kn():
     assert soft is not None and stiff is not None
     assert 0.5 < stiff / soft < 2.0
     assert frozen is None and frozen_tail > 0.1
+
+
+def _follow_receding_material(integral, steps):
+    """A plane wall servoed against a linear 'material' (stiffness k over area A) whose surface recedes at a
+    constant speed u: the wall must keep moving at u. Returns the relative stress error after ``steps``."""
+    from vcc.servo import StressServo
+    from vcc.walls import PlaneWall, WallReading
+
+    k, area, dt, alpha, target, u = 1e8, 1.0, 1e-4, 0.5, 100e3, 0.25
+    wall = PlaneWall(point=(0, 0, 0), normal=(0, 0, 1))
+    servo = StressServo(target, area=area, gain_factor=alpha, max_speed=10.0, integral=integral)
+    overlap = target / k * area
+    for _ in range(steps):
+        reading = WallReading(force=np.zeros(3), stiffness=k, contacts=1, normal_force=k * overlap)
+        speed = servo(wall, reading, dt)       # into the material, [m/s]
+        overlap += (speed - u) * dt
+    return servo.error(), u * k * dt / (alpha * area * target)
+
+
+def test_integral_action_removes_the_steady_lag_of_a_moving_wall():
+    """P-law alone: the stress lags by u k dt / (alpha A) (here 5 % of the target); with integral action the
+    lag goes to zero on a time scale of ~1/k_i steps, without overshoot growing into oscillation."""
+    err_p, lag = _follow_receding_material(0.0, 2000)
+    assert lag == pytest.approx(0.05)
+    assert err_p == pytest.approx(-lag, rel=0.01)
+    err_pi, _ = _follow_receding_material(1e-3, 20000)
+    assert abs(err_pi) < 1e-3 * lag
+    with pytest.raises(ValueError, match="StressServo.integral"):
+        from vcc.servo import StressServo
+        StressServo(1e5, area=1.0, max_speed=1.0, integral=0.5)

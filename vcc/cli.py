@@ -135,10 +135,8 @@ def _cmd_run(args, parser) -> int:
 
     from .job import run_job
     from .progress import ProgressBar
-    try:
-        job = _load_job_arg(args.job)
-    except (ValueError, OSError) as exc:
-        print(f"vcc run: error: {exc}", file=sys.stderr)
+    job = _job_or_error(args.job, "run")
+    if job is None:
         return 2
     domain = make_domain(None)
     lead = domain.rank == 0
@@ -191,34 +189,30 @@ def _load_job_arg(name):
     return config.load_job(path)
 
 
+def _job_or_error(name, command: str):
+    """The job of ``name`` (see _load_job_arg), or None after printing the error naming the key."""
+    try:
+        return _load_job_arg(name)
+    except (ValueError, OSError) as exc:
+        print(f"vcc {command}: error: {exc}", file=sys.stderr)
+        return None
+
+
 def _cmd_consolidate(args, parser) -> int:
     """Generate a job's specimen and consolidate it; print the consolidated state."""
     from domain import make_domain
 
     from .chamber import run_consolidation
-    try:
-        job = _load_job_arg(args.job)
-    except (ValueError, OSError) as exc:
-        print(f"vcc consolidate: error: {exc}", file=sys.stderr)
+    from .progress import ProgressBar
+    job = _job_or_error(args.job, "consolidate")
+    if job is None:
         return 2
     domain = make_domain(None)
     lead = domain.rank == 0
-    t0 = time.perf_counter()
-
-    def progress(stage, done, total, *extra):
-        if not lead or args.quiet:
-            return
-        frac = min(1.0, done / total) if total else 0.0
-        line = f"\r[{stage:11s}] {100 * frac:5.1f} %  {time.perf_counter() - t0:7.1f} s"
-        if extra:
-            stress, ratio = extra
-            line += "  " + " ".join(f"{k} {v / 1e3:.1f} kPa" for k, v in stress.items()) + f"  unbalanced {ratio:.1e}"
-        sys.stdout.write(line[:160].ljust(100))
-        sys.stdout.flush()
-
-    sim, res, rep, report = run_consolidation(job, args.out, domain=domain, verbose=lead, progress=progress)
+    bar = ProgressBar(enabled=lead and not args.quiet)
+    sim, res, rep, report = run_consolidation(job, args.out, domain=domain, verbose=lead, progress=bar)
+    bar.close()
     if lead:
-        print()
         for line in res.log:
             print("vcc: " + line)
         print(rep.summary())

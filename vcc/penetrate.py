@@ -126,7 +126,7 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
         area = getattr(old, "area_fn", None)
         top.controller = FixedWall(area_fn=area) if area is not None else FixedWall(area=getattr(old, "area", None))
         top.normal_speed = 0.0
-    chamber = [w for w in sim.walls]
+    chamber = list(sim.walls)
     z_surface = float(top.point[2])
     apex0 = np.array([float(top.point[0]), float(top.point[1]), z_surface])
     walls = penetrometer_walls(pen, apex0, sim.contact)
@@ -156,7 +156,7 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
         qc = float(tip_resistance(m["tip_force"], pen.diameter, sector))
         # the sleeve's embedded length: a sleeve longer than the penetration touches grains only below the
         # plate, and fs is the shear stress on the area that carries it
-        embedded = min(pen.sleeve_length, max(0.0, float(top.point[2]) - float(tip.point[2]) - pen.tip_height))
+        embedded = pen.embedded_sleeve_length(float(top.point[2]) - float(tip.point[2]))
         fs = float(sleeve_friction(m["sleeve_force"], pen.diameter, embedded, sector)) \
             if sleeve is not None and embedded > 0.5 * pen.diameter else float("nan")
         rows["sleeve_embedded"].append(embedded)
