@@ -20,7 +20,7 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def run_vcc(ranks, steps, packing):
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    cmd = [sys.executable, "-m", "vcc.cli", "bench", "--steps", str(steps), "--packing", packing]
+    cmd = [sys.executable, "-m", "vcc.cli.main", "bench", "--steps", str(steps), "--packing", packing]
     if ranks > 1:
         mpiexec = Path(sys.executable).parent / "mpiexec"
         cmd = [str(mpiexec), "--oversubscribe", "-n", str(ranks)] + cmd
@@ -35,7 +35,7 @@ def main():
     ap.add_argument("--ranks", type=int, nargs="+", default=[1, 2])
     ap.add_argument("--packing", default=str(ROOT.parent / "shared" / "bench" / "pack20k.npz"))
     args = ap.parse_args()
-    from vcc.lammps import run_lammps_bench
+    from vcc.tools.lammps import run_lammps_bench
     rates = {("vcc", p): [] for p in args.ranks} | {("lammps", p): [] for p in args.ranks}
     extra = {}
     for rnd in range(args.rounds):

@@ -6,8 +6,8 @@ import sys
 import scaling
 import vcc
 from domain import make_domain, run_guarded
-from vcc.consolidate import consolidate
-from vcc.specimen import SpecimenSpec, generate
+from vcc.chamber.consolidate import consolidate
+from vcc.chamber.specimen import SpecimenSpec, generate
 
 
 def main(argv=None):
@@ -23,7 +23,7 @@ def main(argv=None):
     spec = SpecimenSpec(0.10, 0.10, zones, scaling.ticino_ts4(), porosity=0.44, seed=3)
     model = vcc.ContactModel(vcc.LinearSpring(E_mod=4e8, k_ratio=2.0), friction=0.6)
     if args.restart:
-        from vcc.chamber import restart_chamber
+        from vcc.chamber.prepare import restart_chamber
         sim = restart_chamber(args.restart, model, args.bc, 100e3, 50e3,
                               wall_contact=model.frictionless(),
                               domain=make_domain(None, verbose=False))
@@ -40,12 +40,12 @@ def main(argv=None):
                "unbalanced_ratio": rep.unbalanced_ratio, "zone_porosity": list(map(float, res.porosity.porosity)),
                "summary": rep.summary()}
         if args.checkpoint:
-            from vcc.checkpoint import write_checkpoint
+            from vcc.io.checkpoint import write_checkpoint
             write_checkpoint(sim, args.checkpoint)
     if args.penetrate > 0:
         import numpy as np
         from cone import Penetrometer
-        from vcc.penetrate import penetrate
+        from vcc.chamber.penetrate import penetrate
         pen = Penetrometer(diameter=0.025, sleeve_length=0.03, shaft_length=0.2, velocity=args.velocity)
         pr = penetrate(sim, pen, args.penetrate, output_every=50)
         s = sim.state

@@ -15,7 +15,7 @@ import numpy as np
 
 import vcc
 from domain import Box, make_domain, run_guarded
-from vcc.bench import bench_model, load_packing
+from vcc.tools.bench import bench_model, load_packing
 
 SHARED = Path(__file__).resolve().parents[2] / "shared"
 

@@ -1,4 +1,4 @@
-"""Tests of vcc.bench (the standard benchmark) and vcc.lammps (the LAMMPS side of the comparison)."""
+"""Tests of vcc.tools.bench (the standard benchmark) and vcc.tools.lammps (the LAMMPS side of the comparison)."""
 
 import shutil
 from pathlib import Path
@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vcc import bench, lammps
+from vcc.tools import bench
+from vcc.tools import lammps
 
 PACK20K = Path(__file__).resolve().parents[2] / "shared" / "bench" / "pack20k.npz"
 HAVE_LMP = shutil.which("lmp") is not None

@@ -1,4 +1,4 @@
-"""Calibration of the triaxial element (vcc.calibrate): measured-curve reader, misfit, search, and recovery of a
+"""Calibration of the triaxial element (vcc.element.calibrate): measured-curve reader, misfit, search, and recovery of a
 known friction from data the simulator made.
 
 The search logic is first checked on an analytic stand-in of the simulator (a TEST DOUBLE: a hyperbolic
@@ -16,9 +16,9 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import vcc.calibrate as cal
-from vcc.calibrate import MeasuredCurve, calibrate, misfit, read_measured
-from vcc.triaxial import TriaxialResult, TriaxialSpec, run_triaxial
+import vcc.element.calibrate as cal
+from vcc.element.calibrate import MeasuredCurve, calibrate, misfit, read_measured
+from vcc.element.triaxial import TriaxialResult, TriaxialSpec, run_triaxial
 
 CAL_SPEC = TriaxialSpec(n_particles=600, inertial_number=1e-3, axial_strain_max=0.04, n_records=40,
                         rotation_preset="variable_high")

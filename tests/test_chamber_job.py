@@ -49,7 +49,7 @@ def consolidated(tmp_path_factory):
     d = tmp_path_factory.mktemp("job")
     (d / "mini.toml").write_text(JOB)
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    proc = subprocess.run([sys.executable, "-m", "vcc.cli", "consolidate", str(d / "mini.toml"), "--out",
+    proc = subprocess.run([sys.executable, "-m", "vcc.cli.main", "consolidate", str(d / "mini.toml"), "--out",
                            str(d / "out"), "--quiet"], capture_output=True, text=True, timeout=900, env=env)
     return d / "out", proc
 
@@ -71,7 +71,7 @@ def test_consolidate_job_reaches_targets_and_writes_outputs(consolidated):
 
 
 def test_sector_grains_stay_in_their_quadrant(consolidated):
-    import vcc.checkpoint as ck
+    import vcc.io.checkpoint as ck
     out, proc = consolidated
     state = ck.read_checkpoint(str(out / "mini_sector_consolidated.h5"))
     x = state.particles["x"]

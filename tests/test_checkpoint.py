@@ -36,20 +36,20 @@ def setup_parts():
 
 def sim_kwargs(box):
     from domain import SerialDomain
-    from vcc.bench import bench_model
+    from vcc.tools.bench import bench_model
     return dict(box=box, domain=SerialDomain(box), verbose=False, wall_contact=bench_model(), failure_path=None)
 
 
 def fresh():
     import vcc
-    from vcc.bench import bench_model
+    from vcc.tools.bench import bench_model
     parts, walls, box, settings = setup_parts()
     return vcc.Simulation(parts, bench_model(), settings, walls=walls, **sim_kwargs(box))
 
 
 def resume(path, **overrides):
-    from vcc.bench import bench_model
-    from vcc.checkpoint import restart
+    from vcc.tools.bench import bench_model
+    from vcc.io.checkpoint import restart
     parts, walls, box, settings = setup_parts()
     kw = dict(settings=settings, walls=walls, strict=True, **sim_kwargs(box))
     kw.update(overrides)
@@ -96,7 +96,7 @@ def reference():
 @pytest.fixture(scope="module")
 def serial_checkpoints(tmp_path_factory):
     """Periodic checkpoints (every 500 steps) of a one-rank run stopped at step 1500."""
-    from vcc.checkpoint import CheckpointSchedule
+    from vcc.io.checkpoint import CheckpointSchedule
     d = tmp_path_factory.mktemp("serial_ck")
     sim = fresh()
     schedule = CheckpointSchedule(500, str(d / "ck_{step}.h5"))
@@ -106,7 +106,7 @@ def serial_checkpoints(tmp_path_factory):
 
 # ------------------------------------------------------------------------------------------ (a) serial
 def test_serial_restart_is_bit_for_bit(reference, serial_checkpoints):
-    from vcc.checkpoint import read_checkpoint
+    from vcc.io.checkpoint import read_checkpoint
     d, written, at_half = serial_checkpoints
     assert [Path(p).name for p in written] == ["ck_500.h5", "ck_1000.h5", "ck_1500.h5"]
     assert not list(d.glob("*.tmp"))
@@ -134,8 +134,8 @@ def test_restart_from_the_file_alone(reference, serial_checkpoints):
 
 
 def test_restart_refuses_or_warns_on_a_different_model(serial_checkpoints):
-    from vcc.bench import bench_model
-    from vcc.checkpoint import restart
+    from vcc.tools.bench import bench_model
+    from vcc.io.checkpoint import restart
     d, _, _ = serial_checkpoints
     parts, walls, box, settings = setup_parts()
     with pytest.raises(ValueError, match=r"ck_500.h5: differs from the checkpointed run \(contact model"):
@@ -149,7 +149,7 @@ def test_restart_refuses_or_warns_on_a_different_model(serial_checkpoints):
 # ------------------------------------------------------------------------------------------ (b) MPI
 @pytest.mark.mpi
 def test_checkpoint_of_two_ranks_restarts_on_one_and_three(reference, serial_checkpoints, tmp_path):
-    from vcc.checkpoint import read_checkpoint
+    from vcc.io.checkpoint import read_checkpoint
     d, _, _ = serial_checkpoints
     ck2 = tmp_path / "ck2.h5"
     job(2, "--steps", HALF, "--checkpoint", ck2, "--final-checkpoint")
@@ -184,7 +184,7 @@ def wait_for_pids(folder: Path, ranks: int, proc, timeout: float = 90.0) -> list
 
 @pytest.mark.parametrize("ranks", [1, pytest.param(2, marks=pytest.mark.mpi)])
 def test_sigterm_writes_a_checkpoint_that_continues_exactly(ranks, tmp_path):
-    from vcc.checkpoint import read_checkpoint
+    from vcc.io.checkpoint import read_checkpoint
     ck = tmp_path / "killed.h5"
     started = tmp_path / "started"
     proc = subprocess.Popen(job_cmd(ranks, "--steps", 100_000, "--checkpoint", ck, "--signal", "--check-every", 10,
@@ -213,7 +213,7 @@ def test_sigterm_writes_a_checkpoint_that_continues_exactly(ranks, tmp_path):
 
 
 def test_signal_flag_and_schedule_in_process(tmp_path):
-    from vcc.checkpoint import CheckpointInterrupt, CheckpointSchedule, install_signal_checkpoint, read_checkpoint
+    from vcc.io.checkpoint import CheckpointInterrupt, CheckpointSchedule, install_signal_checkpoint, read_checkpoint
     sim = fresh()
     before = signal.getsignal(signal.SIGINT)
     flag = install_signal_checkpoint(sim, str(tmp_path / "sig.h5"))
@@ -240,7 +240,7 @@ def good(serial_checkpoints, tmp_path):
 
 
 def refused(path, pattern):
-    from vcc.checkpoint import read_checkpoint
+    from vcc.io.checkpoint import read_checkpoint
     with pytest.raises(ValueError, match=pattern) as exc:
         read_checkpoint(path)
     assert str(path) in str(exc.value)
@@ -297,7 +297,7 @@ def test_incomplete_newer_inconsistent_or_corrupt_files_are_refused(good, tmp_pa
 
 
 def test_a_failed_write_leaves_the_previous_checkpoint(good, monkeypatch):
-    import vcc.checkpoint as ckmod
+    import vcc.io.checkpoint as ckmod
     sim = resume(good)
     sim.run(2)
 
@@ -336,7 +336,7 @@ class IntegralServo:
 
 def cylinder_case():
     import vcc
-    from vcc.bench import bench_model
+    from vcc.tools.bench import bench_model
     r = 1e-3
     g = np.arange(-4, 5) * 1.98 * r
     x = np.array([(a, b, 0.99 * r + k * 1.98 * r) for a in g for b in g for k in range(6)
@@ -356,7 +356,7 @@ def cylinder_case():
 
 def test_cylinder_wall_and_servo_state_survive_a_restart(tmp_path):
     import vcc
-    from vcc.checkpoint import read_checkpoint, restart, write_checkpoint
+    from vcc.io.checkpoint import read_checkpoint, restart, write_checkpoint
     parts, walls, settings, model = cylinder_case()
     steps, half = 600, 250
 

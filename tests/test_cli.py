@@ -10,7 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vcc import cli
+from vcc.cli import main as cli
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 from test_bench import HAVE_LMP, N_SIDE, lattice_packing  # noqa: E402
@@ -22,7 +22,7 @@ REQUIRED = ("particle_steps_per_s", "contacts_per_particle", "rebuilds", "bytes_
 
 
 def vcc(*args, cwd=None, timeout=300, launcher=()):
-    return subprocess.run([*launcher, sys.executable, "-m", "vcc.cli", *map(str, args)], cwd=cwd, env=ENV,
+    return subprocess.run([*launcher, sys.executable, "-m", "vcc.cli.main", *map(str, args)], cwd=cwd, env=ENV,
                           capture_output=True, text=True, timeout=timeout)
 
 

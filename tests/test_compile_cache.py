@@ -6,7 +6,7 @@ import sys
 
 def _start(cache_dir):
     env = dict(os.environ, NUMBA_CACHE_DIR=str(cache_dir), NUMBA_DEBUG_CACHE="1")
-    code = "import vcc.bench as b; b.warm_compile()"
+    code = "import vcc.tools.bench as b; b.warm_compile()"
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, env=env, timeout=600)
     assert out.returncode == 0, out.stderr[-2000:]
     text = out.stdout + out.stderr

@@ -7,8 +7,8 @@ import pytest
 
 import vcc
 from cone import Penetrometer, moving_average, sector_factor, sleeve_friction, steady_state, tip_resistance
-from vcc.penetrate import penetrometer_walls
-from vcc.walls import PlaneWall
+from vcc.chamber.penetrate import penetrometer_walls
+from vcc.engine.walls import PlaneWall
 
 KN = 3.0e6
 

@@ -1,4 +1,4 @@
-"""Job files (vcc.config), their cost estimate (vcc.estimate) and ``vcc check``: fast, no particle is made
+"""Job files (vcc.chamber.job), their cost estimate (vcc.chamber.estimate) and ``vcc check``: fast, no particle is made
 (except one test that samples radii only, to check the particle count estimate)."""
 from __future__ import annotations
 
@@ -13,8 +13,8 @@ from pathlib import Path
 import pytest
 
 import scaling
-from vcc import config as C
-from vcc import estimate as E
+from vcc.chamber import job as C
+from vcc.chamber import estimate as E
 
 REPO = Path(__file__).resolve().parents[1]
 JOBS = REPO / "jobs"
@@ -380,7 +380,7 @@ def test_schema_lists_every_key():
 
 # ----------------------------------------------------------------------------------------------- vcc check
 def vcc(*args):
-    return subprocess.run([sys.executable, "-m", "vcc.cli", *map(str, args)], env=ENV, capture_output=True,
+    return subprocess.run([sys.executable, "-m", "vcc.cli.main", *map(str, args)], env=ENV, capture_output=True,
                           text=True, timeout=120)
 
 

@@ -5,7 +5,7 @@ Two kinds of tests:
 * fast tests of the method with **test doubles** (clearly not the physics): an analytic triaxial stand-in
   (hyperbolic q/p, linear dilation, rotations damped by mu_r) and an analytic virtual CPT -- only to exercise
   the statistics and the wiring (the CPT path must work with any CPTSimulator callable);
-* slow tests (``@pytest.mark.slow``) where ``vcc.triaxial.run_triaxial`` makes "measured" data with an effect
+* slow tests (``@pytest.mark.slow``) where ``vcc.element.triaxial.run_triaxial`` makes "measured" data with an effect
   hidden in it (another sample seed + Gaussian noise) and diagnose, starting from a baseline without it, must
   name the cause, recover its parameter and cut the misfit by more than half; and a null case.
 """
@@ -18,14 +18,14 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
-from vcc import diagnose as dg
-from vcc import measured as ms
+from vcc.diagnose import core as dg
+from vcc.analysis import measured as ms
 
 
 # ============================================================================================ test doubles
 @dataclass(frozen=True)
 class StandInSpec:
-    """TEST DOUBLE of vcc.triaxial.TriaxialSpec: the fields diagnose varies, nothing else."""
+    """TEST DOUBLE of vcc.element.triaxial.TriaxialSpec: the fields diagnose varies, nothing else."""
 
     confining_stress: float = 100e3   # [Pa]
     friction: float = 0.5             # [-]
@@ -76,7 +76,7 @@ def measured_from(result, name, s3, rng, noise_q=500.0, noise_ev=5e-5, rotation=
 
 
 def cpt_double(job):
-    """TEST DOUBLE of a virtual CPT (vcc.penetrate does not exist yet): analytic qc(depth), fs(depth) in a
+    """TEST DOUBLE of a virtual CPT (vcc.chamber.penetrate does not exist yet): analytic qc(depth), fs(depth) in a
     chamber job -- qc ~ sigma_m^0.55, up with friction and rolling resistance, BC3 ~ 30 % above BC1, a
     chamber-size factor, a build-up over the first 5 cone diameters, and seed-dependent +-2 % wiggles."""
     b, c, s = job.boundary, job.contact, job.shape
@@ -235,8 +235,8 @@ def test_held_out_test_is_predicted_and_report_written(tmp_path):
     assert "## Candidate causes" in md and "friction" in md
     for p in paths["png"]:
         assert p.stat().st_size > 5000
-    # the extended job is a vcc triaxial job (vcc.triaxial.load_job) with the fitted friction
-    from vcc.triaxial import load_job
+    # the extended job is a vcc triaxial job (vcc.element.triaxial.load_job) with the fitted friction
+    from vcc.element.triaxial import load_job
     job = load_job(paths["job"])
     assert job.spec.friction == pytest.approx(d.fitted["value"], rel=1e-12)
     assert job.spec.confining_stress == model.spec.confining_stress
@@ -251,7 +251,7 @@ def test_held_out_test_is_predicted_and_report_written(tmp_path):
 
 # ============================================================================================ CPT wiring (double)
 def _small_job(**boundary):
-    from vcc.config import embedded_small_job
+    from vcc.chamber.job import embedded_small_job
     job = embedded_small_job()
     return replace(job, boundary=replace(job.boundary, **boundary)) if boundary else job
 
@@ -278,7 +278,7 @@ def test_cpt_path_finds_a_hidden_friction_with_any_simulator(tmp_path):
     w = " ".join(d.tests[0].words_before)
     assert "qc" in w and "high" in w        # mu 0.60 baseline vs 0.45 truth: the simulation is too strong
     paths = dg.write_report(d, model, tmp_path)
-    from vcc.config import load_job
+    from vcc.chamber.job import load_job
     job = load_job(paths["job"])            # the extended chamber job is a valid vcc job
     assert job.contact.friction == pytest.approx(d.fitted["value"])
 
@@ -324,7 +324,7 @@ def test_cli_diagnose_cpt(tmp_path):
 
 
 # ============================================================================================ hidden effects (real)
-# The real simulator (vcc.triaxial.run_triaxial). A small dense sample, sheared fast but still quasi-static:
+# The real simulator (vcc.element.triaxial.run_triaxial). A small dense sample, sheared fast but still quasi-static:
 # 500 grains (sample-to-sample scatter of q/p ~5 %: fewer grains make the friction effect drown in it), 5 %
 # axial strain, I = 3e-3, dt_safety 0.3 (density scaling would not help: at a fixed inertial number the
 # number of steps does not depend on it). One baseline with rolling resistance mu_r = 0.1, so that friction
@@ -346,12 +346,12 @@ HIDDEN = {
 def _measured_run(spec, name, rng=11):
     """'Measured' data: the real simulator with the hidden effect, plus Gaussian noise (1 % of p0 on q, 1e-4
     on eps_v, 2 % on the rotation)."""
-    from vcc.triaxial import run_triaxial
+    from vcc.element.triaxial import run_triaxial
     r = run_triaxial(spec)
     return ms.triaxial_from_arrays(name, r.axial_strain, r.q, r.p, r.volumetric_strain, spec.confining_stress,
                                    mean_rotation_band=r.mean_rotation_band, noise_q=0.01 * spec.confining_stress,
                                    noise_eps_v=1e-4, noise_rotation=0.02, rng=rng,
-                                   source=f"vcc.triaxial seed {spec.seed}, hidden effect, + noise")
+                                   source=f"vcc.element.triaxial seed {spec.seed}, hidden effect, + noise")
 
 
 @pytest.fixture(scope="module")
@@ -359,7 +359,7 @@ def real():
     """The shared runs: baseline, two repeats (other seeds) and two sensitivity runs per candidate, once."""
     import time
     from types import SimpleNamespace
-    from vcc.triaxial import TriaxialSpec
+    from vcc.element.triaxial import TriaxialSpec
     spec = TriaxialSpec(**REAL_SPEC)
     model = dg.TriaxialModel(spec, name="tx500")
     cache = dg.RunCache()

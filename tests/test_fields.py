@@ -1,4 +1,4 @@
-"""Love-Weber stress moments and the (r, z) fields (vcc.fields) against hand-built contacts, wall readings,
+"""Love-Weber stress moments and the (r, z) fields (vcc.analysis.fields) against hand-built contacts, wall readings,
 closed-form volumes and the engine's own forces.
 
 Grains: radius 0.8-1.0 mm, rho = 2500 kg/m^3, linear springs kn = 1e5 N/m, ks = kn/2, no gravity unless
@@ -21,10 +21,10 @@ import pytest
 
 from vcc import Box, ContactModel, CylinderWall, LinearSpring, Particles, PlaneWall, RollingResistance, \
     RunSettings, Simulation
-from vcc.fields import (axisymmetric_fields, cell_volumes, contact_sums, fields_from_particles, gather_particles,
+from vcc.analysis.fields import (axisymmetric_fields, cell_volumes, contact_sums, fields_from_particles, gather_particles,
                         particle_stress_moments, sphere_cell_volumes, volume_average_stress, _GL_W, _GL_X)
-from vcc.servo import FixedWall, StressServo, chamber_walls
-from vcc.walls import ConeTipWall, ShaftWall
+from vcc.lab.servo import FixedWall, StressServo, chamber_walls
+from vcc.engine.walls import ConeTipWall, ShaftWall
 
 RHO = 2500.0      # [kg/m^3]
 KN = 1e5          # [N/m]

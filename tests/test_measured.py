@@ -1,11 +1,11 @@
-"""Measured-data files (vcc.measured): format, units, errors naming line and column, the Ticino reference."""
+"""Measured-data files (vcc.analysis.measured): format, units, errors naming line and column, the Ticino reference."""
 import math
 
 import numpy as np
 import pytest
 
-from vcc import measured as m
-from vcc import ticino
+from vcc.analysis import measured as m
+from vcc.analysis import ticino
 
 CPT_TEXT = """\
 # a chamber CPT
@@ -95,7 +95,7 @@ def test_missing_metadata_is_named():
 
 def test_ticino_reference_is_the_published_correlation():
     """The shipped file holds Jamiolkowski et al. (2003) / CF (Jamiolkowski 2001) computed here from the
-    formulas by hand (not through vcc.ticino), and is labelled synthetic."""
+    formulas by hand (not through vcc.analysis.ticino), and is labelled synthetic."""
     for key, (sv, sh) in {"bc1_122": (122e3, 54e3), "bc1_212": (212e3, 88e3), "bc1_313": (313e3, 133e3)}.items():
         d = m.read_measured(m.reference_path(key))
         assert d.synthetic and "SYNTHETIC-FROM-CORRELATION" in d.source
@@ -123,7 +123,7 @@ def test_shipped_reference_matches_the_builder(tmp_path):
 def test_reference_refuses_other_bc():
     with pytest.raises(ValueError, match="BC1 only"):
         m.ticino_reference_cpt(122e3, 54e3, bc=3)
-    # and vcc.ticino agrees there is no BC3 correction
+    # and vcc.analysis.ticino agrees there is no BC3 correction
     with pytest.raises(ValueError):
         ticino.expected_chamber_qc(122e3, 54e3, 0.9, 33.6, bc=3)
 

@@ -1,4 +1,4 @@
-"""Tests of vcc.robertson: CPT normalisation and Robertson chart classification (SI, Pa)."""
+"""Tests of vcc.analysis.robertson: CPT normalisation and Robertson chart classification (SI, Pa)."""
 
 import csv
 from pathlib import Path
@@ -6,7 +6,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from vcc import robertson as r
+from vcc.analysis import robertson as r
+from vcc.cli import robertson as robertson_cli
 
 KPA = 1e3
 MPA = 1e6
@@ -328,13 +329,13 @@ def test_plots_and_csv_written(field_result, tmp_path):
 
 
 def test_cli(tmp_path, capsys):
-    assert r.main([str(FIELD_CPT), "--out", str(tmp_path)]) == 0
+    assert robertson_cli.main([str(FIELD_CPT), "--out", str(tmp_path)]) == 0
     png = tmp_path / "field_cpt_standard_1_robertson.png"
     csv_path = tmp_path / "field_cpt_standard_1_robertson.csv"
     assert png.stat().st_size > 20_000 and csv_path.stat().st_size > 100_000
     assert "zone_1990" in capsys.readouterr().out
     # "robertson" sub-command word is accepted and options parsed
-    assert r.main(["robertson", str(FIELD_CPT), "--out", str(tmp_path / "b"),
+    assert robertson_cli.main(["robertson", str(FIELD_CPT), "--out", str(tmp_path / "b"),
                    "--unit-weight", "19e3", "--water-depth", "2.0"]) == 0
     with open(tmp_path / "b" / "field_cpt_standard_1_robertson.csv", newline="") as fh:
         rows = list(csv.reader(fh))
@@ -345,13 +346,13 @@ def test_cli(tmp_path, capsys):
 def test_cli_rejects_other_suffixes(tmp_path, capsys):
     h5 = tmp_path / "run.h5"
     h5.write_bytes(b"")
-    assert r.main([str(h5)]) == 2
+    assert robertson_cli.main([str(h5)]) == 2
     assert "HDF5" in capsys.readouterr().err
     txt = tmp_path / "run.txt"
     txt.write_text("x")
-    assert r.main([str(txt)]) == 2
+    assert robertson_cli.main([str(txt)]) == 2
     assert ".csv" in capsys.readouterr().err
     bad = tmp_path / "bad.csv"
     bad.write_text("Depth (m),qc (MPa),fs (MPa),u2 (MPa)\n0.1,x,0.01,0\n")
-    assert r.main([str(bad), "--out", str(tmp_path)]) == 2
+    assert robertson_cli.main([str(bad), "--out", str(tmp_path)]) == 2
     assert "line 2" in capsys.readouterr().err

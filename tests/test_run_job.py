@@ -16,7 +16,7 @@ ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIR
 
 
 def vcc_run(ranks, out):
-    cmd = [sys.executable, "-m", "vcc.cli", "run", str(TINY), "--out", str(out)]
+    cmd = [sys.executable, "-m", "vcc.cli.main", "run", str(TINY), "--out", str(out)]
     if ranks > 1:
         cmd = [mpiexec(), "--oversubscribe", "-n", str(ranks)] + cmd
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=1200, env=ENV)
@@ -35,7 +35,7 @@ def serial(tmp_path_factory):
 def test_run_writes_a_self_describing_results_file(serial):
     import h5py
 
-    from vcc.config import load_job, loads_job
+    from vcc.chamber.job import load_job, loads_job
     out, proc, s = serial
     path = out / "tiny_chamber_results.h5"
     with h5py.File(path) as f:
@@ -74,7 +74,7 @@ def test_run_draws_pictures_and_writes_vtk(serial):
 
 @pytest.mark.slow
 def test_robertson_reads_the_results_file(serial, tmp_path):
-    from vcc import robertson
+    from vcc.cli import robertson
     out, _, _ = serial
     assert robertson.main([str(out / "tiny_chamber_results.h5"), "--out", str(tmp_path)]) == 0
     rows = (tmp_path / "tiny_chamber_results_robertson.csv").read_text().splitlines()

@@ -1,4 +1,4 @@
-"""Stress servos and zero-strain walls of the chamber (vcc.servo) against closed forms and packings.
+"""Stress servos and zero-strain walls of the chamber (vcc.lab.servo) against closed forms and packings.
 
 Each assertion states the expected value and a tolerance tight enough to catch a wrong factor of two.
 Units SI. Grains: radius ~1 mm, rho = 2500 kg/m^3, linear springs (kn = 2.5e4 - 1e5 N/m), no gravity.
@@ -12,7 +12,7 @@ import numpy as np
 import pytest
 
 from vcc import ContactModel, CylinderWall, LinearSpring, Particles, PlaneWall, RunSettings, Simulation, WallReading
-from vcc.servo import (BOUNDARY_CONDITIONS, FixedWall, StressServo, boundary_controllers, chamber_walls,
+from vcc.lab.servo import (BOUNDARY_CONDITIONS, FixedWall, StressServo, boundary_controllers, chamber_walls,
                        lateral_rings)
 
 R = 1.0e-3
@@ -542,8 +542,8 @@ def test_adaptive_gain_column_insensitive_to_kn():
 def _follow_receding_material(integral, steps):
     """A plane wall servoed against a linear 'material' (stiffness k over area A) whose surface recedes at a
     constant speed u: the wall must keep moving at u. Returns the relative stress error after ``steps``."""
-    from vcc.servo import StressServo
-    from vcc.walls import PlaneWall, WallReading
+    from vcc.lab.servo import StressServo
+    from vcc.engine.walls import PlaneWall, WallReading
 
     k, area, dt, alpha, target, u = 1e8, 1.0, 1e-4, 0.5, 100e3, 0.25
     wall = PlaneWall(point=(0, 0, 0), normal=(0, 0, 1))
@@ -565,5 +565,5 @@ def test_integral_action_removes_the_steady_lag_of_a_moving_wall():
     err_pi, _ = _follow_receding_material(1e-3, 20000)
     assert abs(err_pi) < 1e-3 * lag
     with pytest.raises(ValueError, match="StressServo.integral"):
-        from vcc.servo import StressServo
+        from vcc.lab.servo import StressServo
         StressServo(1e5, area=1.0, max_speed=1.0, integral=0.5)

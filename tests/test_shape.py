@@ -1,11 +1,11 @@
-"""Particle shape -> rolling friction (vcc.shape): law, sphericity sources, size correlation, presets."""
+"""Particle shape -> rolling friction (vcc.analysis.shape): law, sphericity sources, size correlation, presets."""
 import math
 
 import numpy as np
 import pytest
 
-from vcc import shape as S
-from vcc.shape import (
+from vcc.analysis import shape as S
+from vcc.analysis.shape import (
     PRESETS,
     ROTATION_PRESETS,
     EmpiricalSphericity,

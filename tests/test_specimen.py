@@ -6,7 +6,7 @@ import pytest
 
 import scaling
 import vcc
-from vcc.specimen import SpecimenSpec, generate
+from vcc.chamber.specimen import SpecimenSpec, generate
 
 
 @pytest.fixture(scope="module")

@@ -1,9 +1,9 @@
-"""Tests of vcc.ticino: Ticino-sand chamber correlations (REFERENCE §3), SI units (Pa)."""
+"""Tests of vcc.analysis.ticino: Ticino-sand chamber correlations (REFERENCE §3), SI units (Pa)."""
 
 import numpy as np
 import pytest
 
-from vcc import ticino as t
+from vcc.analysis import ticino as t
 
 KPA = 1e3
 MPA = 1e6

@@ -1,4 +1,4 @@
-"""Triaxial element test (vcc.triaxial): measurements against independent computations, and the seeds' series.
+"""Triaxial element test (vcc.element.triaxial): measurements against independent computations, and the seeds' series.
 
 Units SI. Grains d 0.8-1.2 mm (uniform), rho = 2500 kg/m^3, E_mod = 4e8 Pa, k_ratio 2, local damping 0.7,
 frictionless walls, p0 = 100 kPa. Unit tests use a tiny 200-grain sample (a few seconds); the physics check
@@ -16,7 +16,7 @@ import h5py
 import numpy as np
 import pytest
 
-from vcc.triaxial import (SERIES, TriaxialJobError, TriaxialResult, TriaxialSpec, accumulate_rotation, box_strains,
+from vcc.element.triaxial import (SERIES, TriaxialJobError, TriaxialResult, TriaxialSpec, accumulate_rotation, box_strains,
                           build_simulation, compose_rotation, homogeneous_gradient, inertial_number, job_from_dict,
                           load_job, local_deviatoric_strain, main, prepare, principal_stresses, rotation_angle,
                           run_series, run_triaxial, series_table, strain_rate_for, wall_stresses)

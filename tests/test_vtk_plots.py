@@ -1,5 +1,5 @@
-"""VTK files (vcc.vtk) read back and checked against the arrays and closed-form geometry; PNG figures
-(vcc.plots, vcc.vtk.render_specimen_png) written, sized and their drawn data checked. Units SI."""
+"""VTK files (vcc.io.vtk) read back and checked against the arrays and closed-form geometry; PNG figures
+(vcc.analysis.plots, vcc.analysis.plots.render_specimen_png) written, sized and their drawn data checked. Units SI."""
 from __future__ import annotations
 
 import math
@@ -12,8 +12,9 @@ pv = pytest.importorskip("pyvista")
 pytest.importorskip("matplotlib")
 
 from cone.measure import moving_average, steady_state  # noqa: E402
-from vcc.plots import plot_profile, plot_series, plot_specimen_slice, plot_stress_maps  # noqa: E402
-from vcc.vtk import (cone_surface, render_specimen_png, write_cone_vtk, write_grid_vtk,  # noqa: E402
+from vcc.analysis.plots import plot_profile, plot_series, plot_specimen_slice, plot_stress_maps  # noqa: E402
+from vcc.analysis.plots import render_specimen_png  # noqa: E402
+from vcc.io.vtk import (cone_surface, write_cone_vtk, write_grid_vtk,  # noqa: E402
                      write_particles_vtk)
 
 

@@ -4,11 +4,11 @@ The public API. ``vcc`` is the only package that imports ``domain``, ``cone`` an
 """
 from domain import Box
 
-from .contact import ContactModel, HertzMindlin, LinearSpring, LocalDamping, RollingResistance, ViscousDamping
-from .errors import SimulationError
-from .particles import Particles
-from .simulation import RunSettings, Simulation
-from .walls import CylinderWall, PlaneWall, WallReading
+from vcc.engine.contact import ContactModel, HertzMindlin, LinearSpring, LocalDamping, RollingResistance, ViscousDamping
+from vcc.engine.errors import SimulationError
+from vcc.engine.particles import Particles
+from vcc.engine.simulation import RunSettings, Simulation
+from vcc.engine.walls import CylinderWall, PlaneWall, WallReading
 
 __version__ = "0.1.0"
 __all__ = ["Box", "ContactModel", "HertzMindlin", "LinearSpring", "LocalDamping", "RollingResistance",

@@ -1,0 +1,148 @@
+"""Consolidation of a chamber specimen to (sigma_v, sigma_h) under a boundary condition BC1-BC4.
+
+The plates and the lateral rings get controllers from vcc.lab.servo (stress servos with stiffness-adaptive
+gain, or zero-strain walls) and the run goes on until every stress-controlled wall is within the tolerance
+of its target AND the unbalanced-force ratio (mean |net force| on a grain over the mean wall contact force)
+is below its limit, on ``hold_checks`` checks in a row. Reported: wall stresses, porosity (exact, from the
+chamber volume), void ratio, relative density (from emin/emax), coordination, unbalanced-force ratio.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+from vcc.engine.walls import CylinderWall, PlaneWall
+from vcc.lab.measure import unbalanced_ratio
+from vcc.lab.servo import BOUNDARY_CONDITIONS, FixedWall, StressServo, boundary_controllers
+
+
+@dataclass
+class ConsolidationReport:
+    """The consolidated state. Stresses [Pa]."""
+
+    bc: str
+    steps: int
+    converged: bool
+    wall_stress: dict            # wall name -> measured stress [Pa]
+    target: dict                 # wall name -> target stress [Pa] (stress-controlled walls only)
+    porosity: float              # [-]
+    void_ratio: float            # [-]
+    relative_density: float      # [-] (fraction)
+    coordination: float          # mean grain-grain contacts per grain [-]
+    unbalanced_ratio: float      # [-]
+    seconds: float
+    history: list = field(default_factory=list)   # (step, {wall: stress}, unbalanced) at each check
+
+    def summary(self) -> str:
+        lines = [f"consolidation {self.bc}: {'converged' if self.converged else 'NOT converged'} after "
+                 f"{self.steps} steps ({self.seconds:.1f} s)"]
+        for name, s in self.wall_stress.items():
+            t = self.target.get(name)
+            lines.append(f"  {name:8s} {s / 1e3:9.2f} kPa" + (f"  (target {t / 1e3:.2f}, {100 * (s / t - 1):+.2f} %)"
+                                                              if t else "  (zero strain)"))
+        lines.append(f"  porosity {self.porosity:.4f}, e = {self.void_ratio:.4f}, Dr = {100 * self.relative_density:.1f} %,"
+                     f" coordination {self.coordination:.2f}, unbalanced-force ratio {self.unbalanced_ratio:.2e}")
+        return "\n".join(lines)
+
+
+def _walls(sim):
+    planes = {w.name: w for w in sim.walls if isinstance(w, PlaneWall)}
+    rings = [w for w in sim.walls if isinstance(w, CylinderWall)]
+    return planes["bottom"], planes["top"], rings
+
+
+# integral action of the chamber servos (vcc.lab.servo.StressServo): removes the P-law's steady lag (~0.8 %)
+CHAMBER_SERVO_INTEGRAL = 1e-3
+
+
+def attach_boundary(sim, bc: str, sigma_v: float | None, sigma_h: float | None, sector: float = 360.0,
+                    max_speed: float | None = None, gain_factor: float = 0.5, tolerance: float = 0.01,
+                    integral: float = CHAMBER_SERVO_INTEGRAL) -> dict:
+    """Give the chamber's plates and rings their controllers for ``bc``; returns {wall name: controller}."""
+    if max_speed is None:
+        max_speed = 1e-4 * sim.r_min / sim.dt     # a wall moves at most 1e-4 smallest radii per step
+    return attach_to_walls(sim.walls, bc, sigma_v, sigma_h, sector, max_speed, gain_factor, tolerance, integral)
+
+
+def attach_to_walls(walls, bc: str, sigma_v: float | None, sigma_h: float | None, sector: float,
+                    max_speed: float, gain_factor: float = 0.5, tolerance: float = 0.01,
+                    integral: float = CHAMBER_SERVO_INTEGRAL) -> dict:
+    """attach_boundary on a list of walls (the plates 'bottom' and 'top' and the cylinder rings), before a
+    Simulation exists (a restart needs the controllers to put their saved state in)."""
+    planes = {w.name: w for w in walls if isinstance(w, PlaneWall)}
+    bottom, top = planes["bottom"], planes["top"]
+    rings = [w for w in walls if isinstance(w, CylinderWall)]
+    frac = sector / 360.0
+
+    def plate_area(wall):
+        r = sum(ring.radius for ring in rings) / len(rings)
+        return math.pi * r * r * frac
+
+    ctl = boundary_controllers(bc, sigma_v, sigma_h, plate_area=plate_area, n_rings=len(rings),
+                               max_speed=max_speed, gain_factor=gain_factor, tolerance=tolerance, integral=integral)
+    n = len(rings)
+
+    def ring_area(k):
+        def area(wall):
+            z0, z1 = float(bottom.point[2]), float(top.point[2])
+            lo = z0 + (z1 - z0) * k / n
+            hi = z0 + (z1 - z0) * (k + 1) / n
+            return 2.0 * math.pi * wall.radius * (hi - lo) * frac
+        return area
+
+    out = {}
+    for wall, c in ((bottom, ctl["bottom"]), (top, ctl["top"])):
+        wall.controller = c
+        out[wall.name] = c
+    for k, (ring, c) in enumerate(zip(rings, ctl["lateral"])):
+        if isinstance(c, (StressServo, FixedWall)) and c.area_fn is None:
+            c.area_fn = ring_area(k)
+        ring.controller = c
+        out[ring.name] = c
+    return out
+
+
+def chamber_volume(sim, sector: float = 360.0) -> float:
+    bottom, top, rings = _walls(sim)
+    r = sum(ring.radius for ring in rings) / len(rings)
+    return math.pi * r * r * (float(top.point[2]) - float(bottom.point[2])) * sector / 360.0
+
+
+def consolidate(sim, bc: str, sigma_v: float | None, sigma_h: float | None, emin: float, emax: float,
+                sector: float = 360.0, tolerance: float = 0.01, unbalanced: float = 1e-2, check_every: int = 200,
+                max_steps: int = 500_000, hold_checks: int = 3, max_speed: float | None = None,
+                progress=None, stop=None) -> ConsolidationReport:
+    """Run until the stress targets and the unbalanced-force ratio hold; see the module docstring.
+
+    stop: optional collective callable checked after each check interval (e.g. a signal flag agreed by all
+    ranks); when it returns True the run stops early and the report says it did not converge.
+    """
+    if bc not in BOUNDARY_CONDITIONS:
+        raise ValueError(f"boundary.bc = {bc!r} is not allowed: one of {sorted(BOUNDARY_CONDITIONS)}")
+    t0 = time.perf_counter()
+    ctl = attach_boundary(sim, bc, sigma_v, sigma_h, sector, max_speed, tolerance=tolerance)
+    targets = {name: c.target_stress for name, c in ctl.items() if isinstance(c, StressServo)}
+    solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * sim.state.radius[: sim.state.n_local] ** 3)
+    steps = 0
+    ok_in_row = 0
+    history = []
+    ratio = math.inf
+    while steps < max_steps:
+        sim.run(check_every)
+        steps += check_every
+        stress = {name: c.measured_stress for name, c in ctl.items() if getattr(c, "measured_stress", None) is not None}
+        ratio = unbalanced_ratio(sim)
+        history.append((sim.step_count, dict(stress), ratio))
+        on_target = all(name in stress and abs(stress[name] / t - 1.0) <= tolerance for name, t in targets.items())
+        ok_in_row = ok_in_row + 1 if (on_target and ratio <= unbalanced) else 0
+        if progress:
+            progress("consolidate", steps, max_steps, stress, ratio)
+        if ok_in_row >= hold_checks or (stop is not None and stop()):
+            break
+    porosity = 1.0 - solid / chamber_volume(sim, sector)
+    e = porosity / (1.0 - porosity)
+    stress = {name: c.measured_stress for name, c in ctl.items() if getattr(c, "measured_stress", None) is not None}
+    return ConsolidationReport(bc, steps, ok_in_row >= hold_checks, stress, targets, porosity, e,
+                               (emax - e) / (emax - emin), sim.contacts_per_particle(), ratio,
+                               time.perf_counter() - t0, history)

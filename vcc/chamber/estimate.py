@@ -1,0 +1,208 @@
+"""What a job will cost, before any particle is made: particles per zone, memory, time step, run time.
+
+Particles: zone i holds its annulus (times the modelled sector) x chamber height x (1 - n) of solid, in grains
+of the GSD scaled by ``zones.factors[i]``; count = solid volume / mean particle volume of that scaled GSD
+(``scaling.GrainSizeDistribution.mean_particle_volume``, the same mass-weighted sampling that
+``scaling.sample_specimen_radii`` draws from, so the estimate is what a specimen will have to within its
+sampling noise). The cone volume is not subtracted: the cone starts above the specimen.
+
+Memory: ``BYTES_PER_PARTICLE`` = 1 KB per particle, measured with ``vcc bench`` on this engine
+(bytes_per_particle: 948 B at 160,000 particles, 1,044 B at 20,000; state, ghosts, neighbour list and contact
+history at ~5.9 contacts per particle), plus ``BASE_BYTES_PER_RANK`` (~160 MB measured: the interpreter,
+numpy and the compiled kernels) per rank.
+
+Time step: ``ContactModel.critical_time_step`` of the job's grain contact model on the smallest grain (the
+smallest diameter of the finest zone; its ball-wall contact is the stiffest), and the grain-cone spring
+(kn, ks of [cone]) on that grain; dt = run.dt_safety x the smaller.
+
+Steps:
+
+* consolidation ~ ``CONSOLIDATION_CROSSINGS`` (100) times the steps a compression wave needs to cross the
+  largest chamber dimension, max(D, H). With the PFC deformability springs (k_n = pi r E_mod / 2 for equal
+  spheres, L = 2r) a chain of grains carries waves at c = d sqrt(k_n / m) = sqrt(3 E_mod / (2 rho)), whatever
+  the grain size (~490 m/s for E_mod = 4e8 Pa, rho = 2500 kg/m^3). 100 crossings is an ESTIMATE, not a
+  measurement: servo-controlled consolidation with local damping 0.7 typically settles within some tens to a
+  few hundred wave crossings; replace it when a consolidation has been timed.
+* penetration = cone.depth / cone.velocity / dt.
+
+Time = steps x particles / (rate x ranks), ``rate`` = particle-steps per second per core: default
+``DEFAULT_RATE`` = 4e6, measured with ``vcc bench`` (20,000 spheres, 1 rank: 3.99e6 particle-steps/s on the
+2-core development machine; 3.5e6 at 160,000). Division by ranks assumes ideal scaling (LAMMPS reaches 1.9x
+on 2 ranks on this machine, REFERENCE.md §6); walls, the cone and output are not counted.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from vcc.chamber.job import LAB_RD, Job
+
+__all__ = ["DEFAULT_RATE", "BYTES_PER_PARTICLE", "BASE_BYTES_PER_RANK", "CONSOLIDATION_CROSSINGS",
+           "ZoneEstimate", "Estimate", "estimate", "format_estimate", "wave_speed"]
+
+DEFAULT_RATE = 4.0e6             # particle-steps / s / core (vcc bench, 1 rank)
+BYTES_PER_PARTICLE = 1.0e3       # [B] (vcc bench bytes_per_particle)
+BASE_BYTES_PER_RANK = 160e6      # [B] interpreter + numpy + compiled kernels (measured RSS)
+CONSOLIDATION_CROSSINGS = 100.0  # wave crossings of max(D, H) to consolidate (an estimate)
+
+
+@dataclass(frozen=True)
+class ZoneEstimate:
+    zone: int
+    inner_radius: float     # [m]
+    outer_radius: float     # [m]
+    factor: float           # [-]
+    volume: float           # [m^3] annulus x height x sector fraction
+    particles: float        # expected count [-]
+    d_min: float            # [m] smallest grain diameter
+    d50: float              # [m]
+    d_max: float            # [m]
+
+
+@dataclass(frozen=True)
+class Estimate:
+    job_name: str
+    zones: tuple[ZoneEstimate, ...]
+    particles: int
+    memory_bytes: float             # particles x BYTES_PER_PARTICLE + ranks x BASE_BYTES_PER_RANK [B]
+    dt_critical: float              # [s]
+    dt_governed_by: str             # 'grain contact' or 'grain-cone contact'
+    dt: float                       # [s] = run.dt_safety x dt_critical
+    wave_speed: float               # [m/s]
+    consolidation_steps: int
+    penetration_steps: int
+    rate: float                     # particle-steps / s / rank
+    ranks: int
+    consolidation_seconds: float
+    penetration_seconds: float
+    rd: float
+    tip_grains: float
+    inertial_number: float
+    porosity: float
+    relative_density: float | None
+    warnings: tuple[str, ...]
+
+    @property
+    def seconds(self) -> float:
+        return self.consolidation_seconds + self.penetration_seconds
+
+    @property
+    def steps(self) -> int:
+        return self.consolidation_steps + self.penetration_steps
+
+
+def wave_speed(job: Job) -> float:
+    """Compression wave speed of a chain of equal grains [m/s]: sqrt(3 E_mod / (2 rho))."""
+    return math.sqrt(1.5 * job.contact.E_mod / (job.sand.density * job.run.density_scale))
+
+
+def estimate(job: Job, rate: float = DEFAULT_RATE, ranks: int = 1) -> Estimate:
+    """Particle count, memory, time step and run time of ``job`` on ``ranks`` cores at ``rate``
+    particle-steps/s per core (see the module doc for what each figure assumes)."""
+    if isinstance(rate, bool) or not isinstance(rate, (int, float)) or not (math.isfinite(rate) and rate > 0):
+        raise ValueError(f"rate = {rate!r}: must be a number of particle-steps per second > 0")
+    if isinstance(ranks, bool) or not isinstance(ranks, int) or ranks < 1:
+        raise ValueError(f"ranks = {ranks!r}: must be an integer >= 1")
+    gsd = job.sand.distribution.normalised()
+    ms = job.multiscale_zones()
+    n = job.sand.target_porosity
+    h = job.chamber.height
+    frac = job.chamber.sector_fraction
+    rows = []
+    for i, z in enumerate(ms.zones):
+        g = gsd.scaled(z.factor)
+        vol = ms.annulus_volume(i, h) * frac
+        rows.append(ZoneEstimate(zone=i, inner_radius=float(ms.inner_radii[i]), outer_radius=z.outer_radius,
+                                 factor=z.factor, volume=vol, particles=vol * (1.0 - n) / g.mean_particle_volume(),
+                                 d_min=g.dmin, d50=g.d50, d_max=g.dmax))
+    total = int(round(sum(r.particles for r in rows)))
+
+    # time step: the smallest grain against the stiffest contact
+    rho = job.sand.density * job.run.density_scale       # masses and inertias scaled: longer stable steps
+    r_min = 0.5 * min(r.d_min for r in rows)
+    r_max = 0.5 * max(r.d_max for r in rows)
+    m_min = rho * 4.0 / 3.0 * math.pi * r_min**3
+    rotates = job.shape.rotation != "fixed"
+    i_min = 0.4 * m_min * r_min**2 if rotates else None
+    dt_grain = job.contact_model().critical_time_step(m_min, r_min, r_max, i_min, rho)
+    dt_cone = math.sqrt(m_min / job.cone.kn)
+    if rotates:
+        dt_cone = min(dt_cone, math.sqrt(i_min / (job.cone.ks * r_min**2)))
+    dt_crit = min(dt_grain, dt_cone)
+    governed = "grain contact" if dt_grain <= dt_cone else "grain-cone contact"
+    dt = job.run.dt_safety * dt_crit
+
+    c = wave_speed(job)
+    length = max(job.chamber.diameter, job.chamber.height)
+    n_cons = int(math.ceil(CONSOLIDATION_CROSSINGS * length / (c * dt)))
+    n_pen = int(math.ceil(job.cone.depth / job.cone.velocity / dt))
+    per_second = rate * ranks
+    rep = job.report
+    return Estimate(
+        job_name=job.name, zones=tuple(rows), particles=total,
+        memory_bytes=total * BYTES_PER_PARTICLE + ranks * BASE_BYTES_PER_RANK,
+        dt_critical=dt_crit, dt_governed_by=governed, dt=dt, wave_speed=c,
+        consolidation_steps=n_cons, penetration_steps=n_pen, rate=float(rate), ranks=ranks,
+        consolidation_seconds=n_cons * total / per_second, penetration_seconds=n_pen * total / per_second,
+        rd=rep.rd, tip_grains=rep.tip_grains, inertial_number=rep.inertial_number,
+        porosity=n, relative_density=job.sand.target_relative_density, warnings=rep.warnings)
+
+
+def _duration(s: float) -> str:
+    if s < 120:
+        return f"{s:.0f} s"
+    if s < 7200:
+        return f"{s / 60:.1f} min"
+    if s < 2 * 86400:
+        return f"{s / 3600:.1f} h"
+    return f"{s / 86400:.1f} days"
+
+
+def _bytes(b: float) -> str:
+    for unit, f in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if b >= f:
+            return f"{b / f:.3g} {unit}"
+    return f"{b:.0f} B"
+
+
+def format_estimate(est: Estimate, job: Job | None = None) -> str:
+    """Plain-text report of an estimate (what ``vcc check`` prints)."""
+    L = []
+    if job is not None:
+        ch, bd, cn = job.chamber, job.boundary, job.cone
+        L.append(f"job {est.job_name}: valid")
+        L.append(f"  chamber D {ch.diameter:g} m x H {ch.height:g} m, sector {math.degrees(ch.sector):g} deg; "
+                 f"{bd.bc} ({', '.join(_bc_words(bd.bc))}), sigma_v/sigma_h = {bd.sigma_v / 1e3:g}/"
+                 f"{bd.sigma_h / 1e3:g} kPa (K = {bd.K:.3g})")
+        L.append(f"  cone {cn.diameter * 1e3:g} mm, {math.degrees(cn.apex_angle):g} deg, {cn.velocity:g} m/s to "
+                 f"{cn.depth:g} m; rotation {job.shape.rotation}")
+    else:
+        L.append(f"job {est.job_name}")
+    dr = "" if est.relative_density is None else f" (Dr {100 * est.relative_density:.1f} %)"
+    L.append(f"  porosity {est.porosity:.4g}{dr}")
+    L.append("  zone  r_in [m]  r_out [m]  factor  d50 [mm]  dmax [mm]  particles")
+    for z in est.zones:
+        L.append(f"  {z.zone:4d}  {z.inner_radius:8.4g}  {z.outer_radius:9.4g}  {z.factor:6g}  {z.d50 * 1e3:8.3g}"
+                 f"  {z.d_max * 1e3:9.3g}  {z.particles:9.0f}")
+    L.append(f"  particles: {est.particles}")
+    L.append(f"  memory: {_bytes(est.memory_bytes)} (~1 KB per particle measured with vcc bench, + "
+             f"{_bytes(BASE_BYTES_PER_RANK)} per rank)")
+    L.append(f"  dt: {est.dt:.4g} s = {est.dt / est.dt_critical:g} x critical {est.dt_critical:.4g} s "
+             f"({est.dt_governed_by}, smallest grain)")
+    L.append(f"  steps: consolidation ~{est.consolidation_steps} ({CONSOLIDATION_CROSSINGS:g} wave crossings "
+             f"of the chamber at {est.wave_speed:.0f} m/s, an estimate) + penetration {est.penetration_steps}")
+    L.append(f"  time on {est.ranks} rank(s) at {est.rate:.3g} particle-steps/s per rank: consolidation "
+             f"{_duration(est.consolidation_seconds)}, penetration {_duration(est.penetration_seconds)}, "
+             f"total {_duration(est.seconds)}")
+    L.append(f"  Rd = D/d_c = {est.rd:.4g} (lab {LAB_RD:g}); ~{est.tip_grains:.3g} grains on the cone tip; "
+             f"inertial number near the cone {est.inertial_number:.2g}")
+    for w in est.warnings:
+        L.append(f"  warning: {w}")
+    return "\n".join(L)
+
+
+def _bc_words(bc: str):
+    from vcc.chamber.job import BOUNDARY_CONDITIONS
+
+    tb, lat = BOUNDARY_CONDITIONS[bc]
+    return (f"top/bottom {tb}", f"lateral {lat}")

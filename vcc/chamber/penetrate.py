@@ -1,0 +1,202 @@
+"""The cone penetration stage: the penetrometer enters the consolidated chamber through the top plate.
+
+The penetrometer (cone.Penetrometer) becomes three rigid walls -- tip, friction sleeve, shaft -- with their
+own contact model (direct kn, ks; the grains' damping and rolling resistance), moved down the axis at a
+constant speed. The top plate gets an opening that is always exactly the penetrometer's cross-section at
+the plate, so no grain can leave between them. The chamber servos keep acting (BC1-BC4).
+
+Measured every step and averaged over each output interval: the axial force on the tip and on the
+sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_e), x 360/sector, with L_e the sleeve's
+length below the top plate, at most its length; NaN until half a diameter of it is in), the number of grains
+touching the tip, the wall stresses and the kinetic energy. Depth is the apex's travel below the top
+surface at the start of the stage.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from cone import Penetrometer, inertial_number, sector_factor, sleeve_friction, tip_resistance
+
+from vcc.engine.walls import ConeTipWall, PlaneWall, ShaftWall
+
+SERIES_UNITS = {
+    "time": "s", "depth": "m", "tip_resistance": "Pa", "sleeve_friction": "Pa", "friction_ratio": "%",
+    "tip_force": "N", "sleeve_force": "N", "shaft_force": "N", "tip_contacts": "1", "sleeve_contacts": "1",
+    "top_plate_z": "m", "apex_z": "m", "sleeve_embedded": "m", "kinetic_energy": "J", "step": "1",
+}
+
+
+def penetrometer_from_job(job) -> Penetrometer:
+    """The job's [cone] section as a Penetrometer (shaft up to the chamber height)."""
+    c = job.cone
+    return Penetrometer(diameter=c.diameter, apex_angle=c.apex_angle, sleeve_length=min(c.sleeve_length,
+                        job.chamber.height), shaft_length=job.chamber.height + c.diameter,
+                        tip_friction=c.tip_friction, sleeve_friction=c.sleeve_friction, kn=c.kn, ks=c.ks,
+                        velocity=c.velocity)
+
+
+def penetrometer_walls(pen: Penetrometer, apex, grain_model, axis=(0.0, 0.0, 1.0)):
+    """[tip, sleeve, shaft] walls of ``pen`` with its apex at ``apex`` [m], moving at -velocity along ``axis``
+    (the axis points from the apex into the body). Contacts: linear kn, ks of the penetrometer with the
+    grains' viscous damping and rolling resistance (the same kernel as particle pairs)."""
+    from vcc.engine.contact import ContactModel, LinearSpring
+
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    base = ContactModel(LinearSpring(kn=pen.kn, ks=pen.ks), pen.tip_friction, grain_model.damping,
+                        grain_model.rolling)
+    vel = tuple(-pen.velocity * axis)
+    sp = pen.spans()
+    walls = [ConeTipWall(name="cone_tip", point=tuple(apex), axis=tuple(axis), half_angle=pen.half_angle,
+                         radius=pen.radius, velocity=vel, contact=base)]
+    if pen.sleeve_length > 0:
+        walls.append(ShaftWall(name="cone_sleeve", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
+                               span=sp["sleeve"], velocity=vel, contact=base.with_friction(pen.sleeve_friction)))
+    walls.append(ShaftWall(name="cone_shaft", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
+                           span=sp["shaft"], velocity=vel, contact=base.with_friction(pen.shaft_friction)))
+    return walls
+
+
+@dataclass
+class PenetrationResult:
+    """Time series of the stage (interval means), fields at chosen depths, and the run's figures."""
+
+    series: dict                       # name -> 1-D array (SERIES_UNITS)
+    wall_stress: dict                  # chamber wall name -> 1-D array of its measured stress [Pa]
+    fields: dict = field(default_factory=dict)   # label -> dict of grid arrays (vcc.analysis.fields)
+    steps: int = 0
+    seconds: float = 0.0
+    interrupted: bool = False
+    inertial_number: float = float("nan")
+    sector: float = 360.0
+
+
+class _Accumulator:
+    def __init__(self):
+        self.reset()
+
+    def reset(self):
+        self.n = 0
+        self.sums = {"tip_force": 0.0, "sleeve_force": 0.0, "shaft_force": 0.0, "tip_contacts": 0.0,
+                     "sleeve_contacts": 0.0}
+
+    def add(self, tip, sleeve, shaft):
+        self.n += 1
+        s = self.sums
+        s["tip_force"] += tip.reading.force[2] if tip.reading is not None else 0.0
+        s["tip_contacts"] += tip.reading.contacts if tip.reading is not None else 0
+        if sleeve is not None and sleeve.reading is not None:
+            s["sleeve_force"] += sleeve.reading.force[2]
+            s["sleeve_contacts"] += sleeve.reading.contacts
+        if shaft.reading is not None:
+            s["shaft_force"] += shaft.reading.force[2]
+
+    def means(self):
+        return {k: v / max(self.n, 1) for k, v in self.sums.items()}
+
+
+def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, output_every: int = 200,
+              field_depths=(), fields_fn=None, progress=None, stop=None, d50_near: float | None = None,
+              mean_stress: float | None = None, density: float | None = None,
+              hold_top: bool = True) -> PenetrationResult:
+    """Push ``pen`` from the top plate to ``depth`` [m] below it; returns the PenetrationResult.
+
+    ``hold_top``: the top plate stops (a zero-displacement wall that still reports its stress) while the
+    cone goes in. Both plates at sigma_v cannot balance the cone's push (F_bottom = F_top + F_cone): two
+    servos at the same target would let the specimen translate down with the cone. As in the lab chamber,
+    the top is the reaction and the base keeps sigma_v.
+
+    ``fields_fn(sim, label)`` (optional) is called when the tip passes each of ``field_depths`` [m] and at
+    the end; its return value is stored under the label. ``stop()`` -> True ends the stage early (a signal);
+    ``progress(stage, done, total, info)`` reports the depth and the current qc.
+    """
+    if not depth > 0:
+        raise ValueError(f"penetration depth = {depth!r} is not allowed: must be > 0 [m]")
+    planes = {w.name: w for w in sim.walls if isinstance(w, PlaneWall)}
+    if "top" not in planes:
+        raise ValueError("penetrate: the simulation has no plane wall named 'top' to enter through")
+    top = planes["top"]
+    if hold_top and top.controller is not None:
+        from vcc.lab.servo import FixedWall
+
+        old = top.controller
+        area = getattr(old, "area_fn", None)
+        top.controller = FixedWall(area_fn=area) if area is not None else FixedWall(area=getattr(old, "area", None))
+        top.normal_speed = 0.0
+    chamber = list(sim.walls)
+    z_surface = float(top.point[2])
+    apex0 = np.array([float(top.point[0]), float(top.point[1]), z_surface])
+    walls = penetrometer_walls(pen, apex0, sim.contact)
+    tip = walls[0]
+    sleeve = walls[1] if len(walls) == 3 else None
+    shaft = walls[-1]
+    top.opening = lambda plate: pen.opening_radius(float(plate.point[2]) - float(tip.point[2]))
+    sim.add_walls(walls)
+    dt = sim.dt
+    n_steps = int(math.ceil(depth / (pen.velocity * dt)))
+    factor = sector_factor(sector)
+    field_depths = sorted(float(d) for d in field_depths)
+    pending = list(field_depths)
+    rows = {k: [] for k in SERIES_UNITS}
+    stresses = {w.name: [] for w in chamber}
+    acc = _Accumulator()
+    out = PenetrationResult(series={}, wall_stress={}, sector=sector)
+    t0 = time.perf_counter()
+    step0 = sim.step_count
+
+    def record():
+        m = acc.means()
+        d = z_surface - float(tip.point[2])
+        rows["time"].append(sim.time)
+        rows["step"].append(sim.step_count)
+        rows["depth"].append(d)
+        qc = float(tip_resistance(m["tip_force"], pen.diameter, sector))
+        # the sleeve's embedded length: a sleeve longer than the penetration touches grains only below the
+        # plate, and fs is the shear stress on the area that carries it
+        embedded = pen.embedded_sleeve_length(float(top.point[2]) - float(tip.point[2]))
+        fs = float(sleeve_friction(m["sleeve_force"], pen.diameter, embedded, sector)) \
+            if sleeve is not None and embedded > 0.5 * pen.diameter else float("nan")
+        rows["sleeve_embedded"].append(embedded)
+        rows["tip_resistance"].append(qc)
+        rows["sleeve_friction"].append(fs)
+        rows["friction_ratio"].append(100.0 * fs / qc if qc > 0 else float("nan"))
+        for k in ("tip_force", "sleeve_force", "shaft_force"):
+            rows[k].append(m[k] * factor)
+        rows["tip_contacts"].append(m["tip_contacts"])
+        rows["sleeve_contacts"].append(m["sleeve_contacts"])
+        rows["top_plate_z"].append(float(top.point[2]))
+        rows["apex_z"].append(float(tip.point[2]))
+        rows["kinetic_energy"].append(sim.kinetic_energy())
+        for w in chamber:
+            c = w.controller
+            stresses[w.name].append(float(getattr(c, "measured_stress", None) or float("nan")))
+        acc.reset()
+        return d, qc
+
+    k = 0
+    while k < n_steps:
+        if stop is not None and k % output_every == 0 and stop():   # collective: on a schedule
+            out.interrupted = True
+            break
+        sim.step()
+        acc.add(tip, sleeve, shaft)
+        k += 1
+        if k % output_every == 0 or k == n_steps:
+            d, qc = record()
+            if progress:
+                progress("penetrate", d, depth, {"depth": d, "qc": qc})
+            while pending and d >= pending[0] and fields_fn is not None:
+                label = f"depth_{pending.pop(0):.4f}m"
+                out.fields[label] = fields_fn(sim, label)
+    if fields_fn is not None:
+        out.fields["end"] = fields_fn(sim, "end")
+    out.series = {k: np.asarray(v, float) for k, v in rows.items()}
+    out.wall_stress = {k: np.asarray(v, float) for k, v in stresses.items()}
+    out.steps = sim.step_count - step0
+    out.seconds = time.perf_counter() - t0
+    if d50_near and mean_stress and density:
+        out.inertial_number = inertial_number(pen.velocity, pen.diameter, d50_near, mean_stress, density)
+    return out

@@ -1,0 +1,168 @@
+"""Results of a chamber job: one self-describing HDF5 file.
+
+Layout (every dataset has a ``unit`` attribute; SI):
+
+    /                      format "vcc-results", version, job name, the job as TOML text (``job_toml``), ranks,
+                           particles, state checksum, created (UTC), vcc version
+    /consolidation         attributes of the consolidated state (porosity, Dr, coordination, ...) and
+                           /consolidation/wall_stress/<wall> [Pa], /consolidation/target/<wall> [Pa]
+    /penetration/series/<name>          time series, interval means (penetrate.SERIES_UNITS)
+    /penetration/wall_stress/<wall>     [Pa]
+    /penetration/steady    attributes: qc, qc_sem, fs, fs_sem, friction_ratio, depth_from, depth_to,
+                           window [m], drift; and inertial_number, velocity, diameter, sector
+    /penetration/correlation           the Ticino chamber correlation at the job's stress and density
+    /fields/<label>/<name> (r, z) fields with r_edges, z_edges [m]
+    /particles/<label>/<name>          particle snapshots (x, radius, zone, psi, mu_r, rotation, v)
+"""
+from __future__ import annotations
+
+import datetime as _dt
+import json
+import os
+
+import numpy as np
+
+FORMAT = "vcc-results"
+VERSION = 1
+
+PARTICLE_UNITS = {"x": "m", "radius": "m", "zone": "1", "psi": "1", "mu_r": "1", "rotation": "rad", "v": "m/s",
+                  "gid": "1"}
+
+
+def _unit_of(name: str) -> str:
+    from vcc.chamber.penetrate import SERIES_UNITS
+    if name in SERIES_UNITS:
+        return SERIES_UNITS[name]
+    if name.startswith("sigma"):
+        return "Pa"
+    if name.endswith("_edges") or name in ("r", "z", "r_centres", "z_centres"):
+        return "m"
+    if "rotation" in name:
+        return "rad"
+    return "1"
+
+
+def _attr(v):
+    if v is None:
+        return "none"
+    if isinstance(v, (dict, list, tuple)):
+        return json.dumps(v, default=float)
+    return v
+
+
+def write_results(path: str, job, *, consolidation: dict | None = None, penetration=None, steady: dict | None = None,
+                  correlation: dict | None = None, fields: dict | None = None, snapshots: dict | None = None,
+                  meta: dict | None = None) -> str:
+    """Write the results file (rank 0 only; other ranks pass). Returns ``path``."""
+    import h5py
+
+    from vcc import __version__
+    from vcc.chamber.job import dumps_job
+
+    tmp = path + ".tmp"
+    with h5py.File(tmp, "w") as f:
+        a = f.attrs
+        a["format"] = FORMAT
+        a["version"] = VERSION
+        a["vcc_version"] = __version__
+        a["created"] = _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds")
+        a["job_name"] = job.name
+        a["job_toml"] = dumps_job(job)
+        for k, v in (meta or {}).items():
+            a[k] = _attr(v)
+        if consolidation:
+            g = f.create_group("consolidation")
+            for k, v in consolidation.items():
+                if isinstance(v, dict) and all(isinstance(x, (int, float)) for x in v.values()):
+                    sub = g.create_group(k)
+                    for name, val in v.items():
+                        d = sub.create_dataset(name, data=float(val))
+                        d.attrs["unit"] = "Pa"
+                else:
+                    g.attrs[k] = _attr(v)
+        if penetration is not None:
+            g = f.create_group("penetration")
+            s = g.create_group("series")
+            for name, arr in penetration.series.items():
+                d = s.create_dataset(name, data=np.asarray(arr))
+                d.attrs["unit"] = _unit_of(name)
+            w = g.create_group("wall_stress")
+            for name, arr in penetration.wall_stress.items():
+                d = w.create_dataset(name, data=np.asarray(arr))
+                d.attrs["unit"] = "Pa"
+            g.attrs["inertial_number"] = float(penetration.inertial_number)
+            g.attrs["sector_deg"] = float(penetration.sector)
+            g.attrs["steps"] = int(penetration.steps)
+            g.attrs["seconds"] = float(penetration.seconds)
+            g.attrs["interrupted"] = bool(penetration.interrupted)
+            if steady:
+                st = g.create_group("steady")
+                for k, v in steady.items():
+                    st.attrs[k] = _attr(v)
+            if correlation:
+                c = g.create_group("correlation")
+                for k, v in correlation.items():
+                    c.attrs[k] = _attr(v)
+        if fields:
+            g = f.create_group("fields")
+            for label, flds in fields.items():
+                if flds is None:
+                    continue
+                sub = g.create_group(label)
+                for name, arr in flds.items():
+                    if isinstance(arr, (np.ndarray, list, tuple)):
+                        d = sub.create_dataset(name, data=np.asarray(arr))
+                        d.attrs["unit"] = _unit_of(name)
+                    else:
+                        sub.attrs[name] = _attr(arr)
+        if snapshots:
+            g = f.create_group("particles")
+            for label, snap in snapshots.items():
+                sub = g.create_group(label)
+                for name, arr in snap.items():
+                    d = sub.create_dataset(name, data=np.asarray(arr), compression="gzip", compression_opts=4)
+                    d.attrs["unit"] = PARTICLE_UNITS.get(name, _unit_of(name))
+        a["complete"] = 1
+    os.replace(tmp, path)
+    return path
+
+
+def read_series(path: str) -> dict:
+    """The penetration series of a results file: name -> array, plus 'steady' and 'job_toml' entries."""
+    import h5py
+
+    try:
+        f = h5py.File(path, "r")
+    except OSError as exc:
+        raise ValueError(f"{path} is not a readable HDF5 results file ({exc})") from None
+    with f:
+        if f.attrs.get("format") != FORMAT:
+            raise ValueError(f"{path} is not a vcc results file (format attribute {f.attrs.get('format')!r})")
+        if int(f.attrs.get("complete", 0)) != 1:
+            raise ValueError(f"{path} is incomplete (the write was interrupted)")
+        if "penetration" not in f:
+            raise ValueError(f"{path} holds no penetration stage")
+        out = {k: v[()] for k, v in f["penetration/series"].items()}
+        out["steady"] = dict(f["penetration/steady"].attrs) if "steady" in f["penetration"] else {}
+        out["job_toml"] = f.attrs["job_toml"]
+        cons = f.get("consolidation")
+        out["consolidation"] = dict(cons.attrs) if cons is not None else {}
+    return out
+
+
+def classify_results(path):
+    """Classify the steady part of a vcc results file (HDF5). In the dry chamber qt = qc, u2 = 0 and the
+    vertical stress at the cone is the consolidation stress sigma_v (total = effective)."""
+    from vcc.analysis.robertson import classify_arrays
+
+    s = read_series(path)
+    st = s["steady"]
+    if "depth_from" not in st:
+        raise ValueError(f"{path}: the penetration has no steady state to classify ({st.get('error', 'none')})")
+    sel = (s["depth"] >= float(st["depth_from"])) & (s["tip_resistance"] > 0) & (s["sleeve_friction"] > 0)
+    if sel.sum() < 1:
+        raise ValueError(f"{path}: no steady point with qc > 0 and fs > 0")
+    depth = s["depth"][sel]
+    sv = np.full(depth.shape, float(st["sigma_v"]))
+    return classify_arrays(depth, s["tip_resistance"][sel], s["sleeve_friction"][sel], sigma_v0=sv,
+                           sigma_v0_eff=sv)

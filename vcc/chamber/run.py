@@ -1,0 +1,283 @@
+"""A chamber job end to end: generate, consolidate, penetrate, results and pictures.
+
+    vcc run [JOB.toml] [--out DIR]            (no job: the embedded small chamber)
+    mpiexec -n 2 vcc run JOB.toml             (the same numbers on any rank count)
+
+Writes into DIR: <name>_results.h5 (vcc.chamber.results), <name>_consolidated.h5 and <name>_final.h5 (restartable
+checkpoints), <name>_consolidation.json, <name>_summary.json, PNG pictures (qc/fs profile with the Ticino
+correlation, stress maps, the specimen coloured by zone and by rolling friction, the Robertson charts)
+and VTK files for ParaView (particles, fields, the cone). Ctrl-C or SIGTERM writes a checkpoint first.
+"""
+from __future__ import annotations
+
+import json
+import math
+import os
+import time
+
+import numpy as np
+
+from vcc.chamber.prepare import run_consolidation
+from vcc.chamber.penetrate import penetrate, penetrometer_from_job
+
+
+def _grid(job):
+    """(r, z) edges [m] of the stress fields: cells of ``run.field_cell`` (default 2 zone-0 D50)."""
+    zones = job.multiscale_zones()
+    d50_0 = job.sand.distribution.d50 * zones.zones[0].factor
+    cell = job.run.field_cell or 2.0 * d50_0
+    r_out = 0.5 * job.chamber.diameter
+    nr = max(4, int(round(r_out / cell)))
+    nz = max(4, int(round(job.chamber.height / cell)))
+    return np.linspace(0.0, r_out, nr + 1), nz, d50_0
+
+
+def _snapshot(sim):
+    names = ("gid", "x", "radius", "zone", "psi", "mu_r", "rotation", "v")
+    out = {k: sim.ordered(k) for k in names}
+    return out if out["gid"] is not None else None
+
+
+def _fields(sim, r_edges, nz, sector, bottom, top):
+    from vcc.analysis.fields import axisymmetric_fields
+
+    z_edges = np.linspace(float(bottom.point[2]), float(top.point[2]), nz + 1)
+    out = axisymmetric_fields(sim, r_edges, z_edges, sector=sector)
+    if out is not None:                  # rank 0
+        out["r_edges"], out["z_edges"] = np.asarray(r_edges, float), z_edges
+    return out
+
+
+def correlation_for(job, rep) -> dict:
+    """Expected chamber qc of Ticino sand at the consolidated stresses and density (REFERENCE §3)."""
+    from vcc.analysis import ticino
+
+    sv = rep.wall_stress.get("top", job.boundary.sigma_v)
+    rings = [v for k, v in rep.wall_stress.items() if k.startswith("ring")]
+    sh = float(np.mean(rings)) if rings else job.boundary.sigma_h
+    dr = float(min(max(rep.relative_density, 0.05), 1.0))
+    rd = job.chamber.diameter / job.cone.diameter
+    out = {"sigma_v": float(sv), "sigma_h": float(sh), "relative_density": dr, "rd": rd,
+           "bc": job.boundary.bc}
+    bc = int(job.boundary.bc[-1])
+    out["qc_field_jamiolkowski2003"] = float(ticino.jamiolkowski2003_qc(dr, ticino.mean_effective_stress(sv, sh)))
+    out["qc_chamber_baldi1986_m"] = float(ticino.baldi1986_qc_sigma_m(ticino.mean_effective_stress(sv, sh), dr))
+    if bc == 1:
+        cf = float(ticino.cf_jamiolkowski2001(min(max(rd, 22.1), 100.0), dr))
+        out["cf_jamiolkowski2001"] = cf
+        out["qc_chamber_expected"] = out["qc_field_jamiolkowski2003"] / cf
+    else:
+        out["qc_chamber_expected"] = out["qc_chamber_baldi1986_m"]
+    out["note"] = ("Jamiolkowski et al. (2003) field-equivalent qc divided by the Jamiolkowski et al. (2001) "
+                   "chamber-size factor at Rd (BC1); Baldi et al. (1986) mean-stress form for other BCs")
+    return out
+
+
+def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool = True,
+            pictures: bool = True) -> dict:
+    """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0)."""
+    from cone import steady_state
+
+    from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
+    from vcc.chamber.results import write_results
+
+    t0 = time.perf_counter()
+    os.makedirs(out_dir, exist_ok=True)
+    sim, res, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress)
+    lead = sim.domain.rank == 0
+    t_cons = time.perf_counter() - t0
+    if report["interrupted"]:
+        return {"interrupted": True, "stage": "consolidation", "checkpoint": report["checkpoint"]}
+    snapshots = {"consolidated": _snapshot(sim)}
+    pen = penetrometer_from_job(job)
+    sector = math.degrees(job.chamber.sector)
+    r_edges, nz, d50_0 = _grid(job)
+    planes = {w.name: w for w in sim.walls}
+    bottom, top = planes["bottom"], planes["top"]
+    depths = job.cone.field_depths or (0.5 * job.cone.depth,)
+
+    def fields_fn(s, label):
+        if label != "end":
+            snapshots[label] = _snapshot(s)
+        return _fields(s, r_edges, nz, sector, bottom, top)
+
+    final = os.path.join(out_dir, f"{job.name}_final.h5")
+    flag = install_signal_checkpoint(sim, final)
+    p_mean = (job.boundary.sigma_v + 2.0 * job.boundary.sigma_h) / 3.0
+    try:
+        pr = penetrate(sim, pen, job.cone.depth, sector=sector, output_every=job.run.output_every,
+                       field_depths=depths, fields_fn=fields_fn, progress=progress,
+                       stop=lambda: sim.domain.any(flag.signum is not None), d50_near=d50_0,
+                       mean_stress=p_mean, density=job.sand.density * job.run.density_scale,
+                       hold_top=job.boundary.top_during_penetration == "fixed")
+    finally:
+        flag.restore()
+    write_checkpoint(sim, final)
+    snapshots["end"] = _snapshot(sim)
+    if progress is not None and hasattr(progress, "close"):
+        progress.close()
+    s = pr.series
+    start = min(5.0 * pen.diameter, 0.5 * job.cone.depth)
+    steady = {}
+    try:
+        q = steady_state(s["depth"], s["tip_resistance"], window=2.0 * pen.diameter, start_depth=start)
+        f = steady_state(s["depth"], s["sleeve_friction"], window=2.0 * pen.diameter, start_depth=start)
+        steady = {"qc": q.mean, "qc_sem": q.sem, "qc_std": q.std, "fs": f.mean, "fs_sem": f.sem,
+                  "friction_ratio": 100.0 * f.mean / q.mean if q.mean > 0 else float("nan"),
+                  "depth_from": q.depth_from, "depth_to": q.depth_to, "window": 2.0 * pen.diameter,
+                  "drift": q.drift, "tip_contacts": float(np.mean(s["tip_contacts"][s["depth"] >= start])),
+                  "sigma_v": float(rep.wall_stress.get("top", job.boundary.sigma_v)), "units": "Pa, m, %"}
+    except ValueError as exc:
+        steady = {"error": str(exc)}
+    corr = correlation_for(job, rep)
+    summary = {"job": job.name, "ranks": sim.domain.size, "particles": sim.n_global,
+               "checksum": sim.checksum(), "consolidation": report["consolidation"],
+               "penetration": {"steps": pr.steps, "seconds": pr.seconds, "interrupted": pr.interrupted,
+                               "inertial_number": pr.inertial_number,
+                               "depth_reached": float(s["depth"][-1]) if len(s["depth"]) else 0.0},
+               "steady": steady, "correlation": corr, "seconds": {"generate_consolidate": t_cons,
+                                                                 "total": time.perf_counter() - t0}}
+    if lead:
+        results = os.path.join(out_dir, f"{job.name}_results.h5")
+        write_results(results, job, consolidation=dict(report["consolidation"]), penetration=pr, steady=steady,
+                      correlation=corr, fields=pr.fields, snapshots=snapshots,
+                      meta={"ranks": sim.domain.size, "particles": sim.n_global, "checksum": summary["checksum"]})
+        summary["results"] = results
+        if pictures:
+            summary["pictures"] = make_pictures(results, out_dir)
+        summary["seconds"]["total"] = time.perf_counter() - t0
+        with open(os.path.join(out_dir, f"{job.name}_summary.json"), "w") as fh:
+            json.dump(summary, fh, indent=1, default=float)
+    return summary
+
+
+def load_results(path: str) -> dict:
+    """Everything make_pictures needs from a results file: job, series, steady, correlation, fields, particles."""
+    import h5py
+
+    from vcc.chamber.job import loads_job
+    from vcc.chamber.results import read_series
+
+    s = read_series(path)
+    out = {"job": loads_job(s.pop("job_toml")), "steady": s.pop("steady"), "consolidation": s.pop("consolidation"),
+           "series": s}
+    with h5py.File(path, "r") as f:
+        pen = f["penetration"]
+        out["correlation"] = dict(pen["correlation"].attrs) if "correlation" in pen else {}
+        out["sector"] = float(pen.attrs["sector_deg"])
+        out["fields"] = {label: {k: v[()] for k, v in g.items()} for label, g in f["fields"].items()} \
+            if "fields" in f else {}
+        out["particles"] = {label: {k: v[()] for k, v in g.items()} for label, g in f["particles"].items()} \
+            if "particles" in f else {}
+    return out
+
+
+def make_pictures(results_path: str, out_dir: str | None = None) -> list:
+    """PNG and VTK files from a results file (rank 0): the qc/fs profile with the Ticino correlation, the
+    stress maps around the cone, the specimen by zone and by rolling friction, the rotations after
+    penetration, the Robertson charts; VTK particles, fields and the cone. Returns the paths written."""
+    from cone import SteadyState
+
+    from vcc.analysis import plots
+    from vcc.io import vtk
+
+    r = load_results(results_path)
+    job = r["job"]
+    out_dir = out_dir or os.path.dirname(results_path) or "."
+    pen = penetrometer_from_job(job)
+    out = []
+    name = job.name
+    s = r["series"]
+    st = r["steady"]
+    steady = None
+    if "qc" in st:
+        steady = SteadyState(mean=float(st["qc"]), std=float(st["qc_std"]), sem=float(st["qc_sem"]),
+                             depth_from=float(st["depth_from"]), depth_to=float(st["depth_to"]), samples=0,
+                             drift=float(st["drift"]))
+    corr = r["correlation"].get("qc_chamber_expected")
+    p = os.path.join(out_dir, f"{name}_profile.png")
+    plots.plot_profile(p, s["depth"], s["tip_resistance"], s["sleeve_friction"], steady=steady,
+                       correlation=None if corr is None else {"Ticino chamber correlation": float(corr)},
+                       title=f"{name}: cone penetration", window=pen.diameter)
+    out.append(p)
+    apex_z = float(s["apex_z"][-1]) if len(s["depth"]) else 0.0
+    end = r["fields"].get("end")
+    if end is not None:
+        p = os.path.join(out_dir, f"{name}_stress_maps.png")
+        plots.plot_stress_maps(p, end["r_edges"], end["z_edges"], end, cone=(apex_z, pen.diameter))
+        out.append(p)
+        p = os.path.join(out_dir, f"{name}_fields.vts")
+        cells = {k: v for k, v in end.items() if np.shape(v) == np.shape(end["sigma_zz"])}
+        vtk.write_grid_vtk(p, end["r_edges"], end["z_edges"], cells, sector=r["sector"])
+        out.append(p)
+    snaps = r["particles"]
+    snap = snaps.get("end") or snaps.get("consolidated")
+    if snap is not None:
+        rot = np.linalg.norm(snap["rotation"], axis=1)
+        p = os.path.join(out_dir, f"{name}_particles.vtp")
+        vtk.write_particles_vtk(p, snap["x"], snap["radius"], zone=snap["zone"], psi=snap["psi"],
+                                mu_r=snap["mu_r"], rotation=rot, velocity=snap["v"])
+        out.append(p)
+        cons = snaps.get("consolidated")
+        if cons is not None:
+            p = os.path.join(out_dir, f"{name}_specimen_zones.png")
+            plots.render_specimen_png(p, cons["x"], cons["radius"], cons["zone"], title=f"{name}: multi-scale zones")
+            out.append(p)
+            p = os.path.join(out_dir, f"{name}_specimen_mu_r.png")
+            plots.render_specimen_png(p, cons["x"], cons["radius"], cons["mu_r"],
+                                    title=f"{name}: rolling friction mu_r")
+            out.append(p)
+            if np.any(cons["mu_r"] > 0):
+                from vcc.analysis.shape import plot_histograms
+
+                p = os.path.join(out_dir, f"{name}_shape_histograms.png")
+                plot_histograms(cons["psi"], cons["mu_r"], p, title=f"{name}: sphericity and rolling friction "
+                                f"of the {len(cons['psi'])} grains")
+                out.append(p)
+        p = os.path.join(out_dir, f"{name}_rotation_end.png")
+        plots.plot_specimen_slice(p, snap["x"], snap["radius"], rot,
+                                  title=f"{name}: particle rotation after penetration [rad]")
+        out.append(p)
+    p = os.path.join(out_dir, f"{name}_cone.vtp")
+    vtk.write_cone_vtk(p, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), tip_angle_deg=math.degrees(pen.apex_angle),
+                       diameter=pen.diameter, shaft_length=job.chamber.height)
+    out.append(p)
+    if steady is not None:
+        from vcc.analysis.robertson import plot_charts, write_csv
+        from vcc.chamber.results import classify_results
+
+        try:
+            res = classify_results(results_path)
+        except ValueError as exc:       # e.g. no sleeve in the sand yet: say so, keep the other pictures
+            print(f"vcc: no Robertson chart: {exc}")
+        else:
+            p = os.path.join(out_dir, f"{name}_robertson.png")
+            plot_charts(res, p, title=f"{name}: steady penetration")
+            write_csv(res, os.path.join(out_dir, f"{name}_robertson.csv"))
+            out.append(p)
+    return out
+
+
+def simulate_cpt(job, out_dir: str | None = None, domain=None):
+    """A virtual CPT for vcc.diagnose.core: run ``job`` (no pictures, quiet) and return (depth [m], qc [Pa],
+    fs [Pa]) of the penetration. Files go to ``out_dir`` (default: a temporary folder, removed after)."""
+    import tempfile
+
+    from vcc.chamber.results import read_series
+
+    tmp = None
+    if out_dir is None:
+        tmp = tempfile.TemporaryDirectory(prefix="vcc_cpt_")
+        out_dir = tmp.name
+    try:
+        summary = run_job(job, out_dir, domain=domain, progress=None, verbose=False, pictures=False)
+        if summary.get("interrupted"):
+            raise RuntimeError(f"simulate_cpt: job {job.name!r} was interrupted")
+        path = os.path.join(out_dir, f"{job.name}_results.h5")
+        s = read_series(path) if os.path.exists(path) else None
+        if s is None:
+            raise RuntimeError(f"simulate_cpt: job {job.name!r} wrote no results")
+        return s["depth"], s["tip_resistance"], s["sleeve_friction"]
+    finally:
+        if tmp is not None:
+            tmp.cleanup()

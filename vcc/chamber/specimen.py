@@ -1,0 +1,242 @@
+"""Specimen generation: a multi-scaled cylinder (or sector) of grains at a target porosity by radius expansion.
+
+1. Radii per zone are drawn from the zone's scaled grain size distribution until the zone's solid volume is
+   its annulus volume x (1 - n) (scaling.sample_specimen_radii), so the porosity is set by construction.
+2. Grains are put, shrunk, on a cubic lattice of each zone (spacing from the zone's volume per grain), away
+   from the zone's boundaries, so nothing overlaps at the start.
+3. The radii grow back to full size in stages with reduced sliding friction and local damping inside a
+   chamber enlarged so that the packing is still loose (porosity ``porosity + loosen``): radius expansion
+   as in PFC, which cannot by itself reach a dense target in a small chamber, where the walls' loose layers
+   take a large share of the volume.
+4. The chamber then shrinks isotropically (top plate down, lateral wall in, at one strain rate) with the
+   reduced friction until its volume gives the target porosity exactly; friction is restored and the
+   specimen settles. Porosity is reported per zone and across each interface.
+"""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from scaling import MultiScaleZones, porosity_by_zone, sample_specimen_radii
+
+from vcc.engine.contact import ContactModel
+from vcc.engine.particles import Particles
+from vcc.engine.simulation import RunSettings, Simulation
+from vcc.engine.walls import CylinderWall, PlaneWall
+from vcc.lab.measure import max_overlap_ratio
+
+
+@dataclass(frozen=True)
+class SpecimenSpec:
+    """What to make. SI units."""
+
+    chamber_radius: float          # [m]
+    height: float                  # [m]
+    zones: MultiScaleZones
+    gsd: object                    # scaling.GrainSizeDistribution (unscaled)
+    porosity: float                # target porosity n [-]
+    density: float = 2500.0        # grain density [kg/m^3]
+    sector: float = 360.0          # 360, 180 or 90 degrees (planar frictionless symmetry walls)
+    seed: int = 1
+
+    def __post_init__(self):
+        for name in ("chamber_radius", "height", "density"):
+            v = getattr(self, name)
+            if not (isinstance(v, (int, float)) and v > 0):
+                raise ValueError(f"SpecimenSpec.{name} = {v!r} is not allowed: must be > 0")
+        if not 0.2 < self.porosity < 0.6:
+            raise ValueError(f"SpecimenSpec.porosity = {self.porosity!r} is not allowed: sphere packings lie "
+                             "between about 0.35 (dense) and 0.5 (loose); use a value in (0.2, 0.6)")
+        if self.sector not in (360.0, 180.0, 90.0, 360, 180, 90):
+            raise ValueError(f"SpecimenSpec.sector = {self.sector!r} is not allowed: one of 360, 180, 90 [deg]")
+
+
+def chamber_walls(spec: SpecimenSpec, n_rings: int = 1):
+    """Bottom and top plates, the lateral cylinder (as n_rings rings) and, for sectors, symmetry planes."""
+    walls = [PlaneWall(name="bottom", point=(0, 0, 0), normal=(0, 0, 1)),
+             PlaneWall(name="top", point=(0, 0, spec.height), normal=(0, 0, -1))]
+    edges = np.linspace(0.0, spec.height, n_rings + 1)
+    edges[0], edges[-1] = -np.inf, np.inf
+    for k in range(n_rings):
+        walls.append(CylinderWall(name=f"ring{k}", point=(0, 0, 0), axis=(0, 0, 1), radius=spec.chamber_radius,
+                                  span=(edges[k], edges[k + 1])))
+    if spec.sector <= 180:
+        walls.append(PlaneWall(name="sym_y", point=(0, 0, 0), normal=(0, 1, 0)))
+    if spec.sector <= 90:
+        walls.append(PlaneWall(name="sym_x", point=(0, 0, 0), normal=(1, 0, 0)))
+    return walls
+
+
+def _in_sector(x, sector, margin=0.0):
+    """Points at least ``margin`` [m] inside the symmetry planes of a 180 (y >= 0) or 90 (x, y >= 0) sector."""
+    if sector >= 360:
+        return np.ones(len(x), bool)
+    ok = x[:, 1] >= margin
+    if sector <= 90:
+        ok &= x[:, 0] >= margin
+    return ok
+
+
+def lattice_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rng):
+    """Positions [m] in the cells of a cubic lattice per zone, the shrink factor that keeps every grain apart,
+    and each grain's lattice spacing [m]."""
+    z = spec.zones
+    x = np.zeros((len(radii), 3))
+    spacing = np.zeros(len(radii))
+    shrink = 1.0
+    frac = spec.sector / 360.0
+    for k in range(z.n_zones):
+        idx = np.flatnonzero(zone == k)
+        if not len(idx):
+            continue
+        r_in, r_out = z.inner_radii[k], min(z.outer_radii[k], spec.chamber_radius)
+        volume = math.pi * (r_out**2 - r_in**2) * spec.height * frac
+        a = 0.97 * (volume / len(idx)) ** (1.0 / 3.0)
+        while True:
+            n_side = int(math.ceil(r_out / a)) + 1
+            g = np.arange(-n_side, n_side + 1) * a
+            gz = np.arange(0.5 * a, spec.height - 0.49 * a, a)
+            xx, yy, zz = np.meshgrid(g, g, gz, indexing="ij")
+            sites = np.stack([xx.ravel(), yy.ravel(), zz.ravel()], 1)
+            rc = np.hypot(sites[:, 0], sites[:, 1])
+            # sites half a spacing away from every wall: the lateral one, and the symmetry planes of a sector
+            keep = (rc >= r_in + 0.5 * a) & (rc <= r_out - 0.5 * a) & _in_sector(sites, spec.sector, 0.5 * a)
+            sites = sites[keep]
+            if len(sites) >= len(idx):
+                break
+            a *= 0.97
+        pick = rng.choice(len(sites), size=len(idx), replace=False)
+        x[idx] = sites[pick]
+        spacing[idx] = a
+        shrink = min(shrink, 0.3 * a / radii[idx].max())
+    # a lattice expanded as it is jams at its own packing fraction (simple cubic: 0.52): put each grain
+    # anywhere inside its cell, so the expansion starts from a disordered state
+    room = np.maximum(0.5 * spacing - shrink * radii, 0.0)
+    x += rng.uniform(-1.0, 1.0, x.shape) * room[:, None]
+    return x, shrink, spacing
+
+
+@dataclass
+class SpecimenResult:
+    sim: Simulation
+    porosity: object               # scaling.ZonePorosity
+    coordination: float
+    seconds: float
+    log: list = field(default_factory=list)
+
+
+def chamber_volume(spec: SpecimenSpec, walls) -> float:
+    """Volume [m^3] enclosed by the plates and the lateral wall (sector fraction included)."""
+    height = walls[1].point[2] - walls[0].point[2]
+    return math.pi * walls[2].radius**2 * height * spec.sector / 360.0
+
+
+def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float = 0.1, max_stages: int = 20000,
+             steps_per_stage: int = 50, settle_steps: int = 3000, dt_safety: float = 0.2, n_rings: int = 1,
+             local_damping: float = 0.7, max_overlap: float = 0.005, max_growth: float = 0.03,
+             min_growth: float = 1e-3, max_stall: int = 20, loosen: float = 0.06, strain_per_step: float = 2e-6, domain=None,
+             verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
+             rotation: str | None = None, density_scale: float = 1.0) -> SpecimenResult:
+    """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
+
+    shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
+    run's rotation mode (default 'resisted' with rolling resistance, else 'free').
+    """
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(spec.seed)
+    frac = spec.sector / 360.0
+    sample = sample_specimen_radii(spec.gsd, spec.zones, spec.height * frac, spec.porosity, rng)
+    radii, zone = sample.radii, sample.zone
+    # lay the grains out in a chamber stretched so that the target's solid volume gives porosity + loosen
+    stretch = ((1.0 - spec.porosity) / (1.0 - spec.porosity - loosen)) ** (1.0 / 3.0)
+    loose = SpecimenSpec(spec.chamber_radius * stretch, spec.height * stretch,
+                         MultiScaleZones(tuple(type(z)(z.outer_radius * stretch, z.factor) for z in spec.zones.zones),
+                                         spec.zones.centre), spec.gsd, spec.porosity, spec.density, spec.sector,
+                         spec.seed)
+    x, shrink, spacing = lattice_positions(loose, radii, zone, rng)
+    shrink = min(shrink, 0.999)
+    parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone)
+    walls = chamber_walls(loose, n_rings)
+    probe = ContactModel(contact.law, friction_during, contact.damping, contact.rolling)
+    m_min = float((4.0 / 3.0 * math.pi * (radii * shrink) ** 3 * spec.density).min()) * density_scale
+    dt = dt_safety * probe.critical_time_step(m_min, float(radii.min() * shrink), float(radii.max()),
+                                              0.4 * m_min * float(radii.min() * shrink) ** 2, spec.density)
+    if rotation is None:
+        rotation = "resisted" if contact.rolling is not None else "free"
+    settings = RunSettings(dt=dt, rotation=rotation, local_damping=local_damping,
+                           skin=0.2 * float(radii.min()), density_scale=density_scale)
+    v = np.zeros_like(x)
+    psi, mu_r = (1.0, 0.0) if shape is None else shape(2.0 * radii, rng)
+    parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone, v=v, psi=psi, mu_r=mu_r)
+    wc = probe.frictionless() if wall_contact is None else wall_contact
+    sim = Simulation(parts, probe, settings, walls=walls, wall_contact=wc, domain=domain, verbose=verbose)
+    # grow fast while the grains are apart, then by small steps so that no stage pushes overlaps beyond
+    # max_overlap (a stage's growth becomes overlap at once: energy injected without time to relax)
+    log = []
+    total = 1.0 / shrink
+    grown = 1.0
+    k = 0
+    stalled = 0
+    while grown < total * (1.0 - 1e-12) and k < max_stages:
+        ov = max_overlap_ratio(sim)
+        room = max_overlap - ov
+        if room <= 0.0 and stalled < max_stall:
+            # overlaps above the limit: let the packing relax before growing again
+            stalled += 1
+            sim.run(steps_per_stage)
+            k += 1
+            continue
+        stalled = 0
+        g = min(1.0 + max(0.5 * room, min_growth), 1.0 + max_growth, total / grown)
+        sim.scale_radii(g)
+        grown *= g
+        sim.run(steps_per_stage)
+        k += 1
+        if progress:
+            progress("generate", grown / total, 1.0)
+    if grown < total * (1.0 - 1e-12):
+        raise RuntimeError(f"radius expansion stopped after {k} stages at {grown / total:.3f} of the final radii: "
+                           "the packing jams before its target; loosen the target porosity or give more stages")
+    log.append(f"radius expansion: {k} stages, final max overlap {max_overlap_ratio(sim):.4f} x radius")
+    # exact final radii (no accumulated rounding of the growth factor)
+    s = sim.state
+    n = s.n_local
+    target = radii[s.gid[:n] - 1]
+    sim.scale_radii(target / s.radius[:n])
+    # the grains are at their final (larger, heavier) size: the stable time step is longer
+    sim.set_time_step(dt_safety * sim.critical_time_step())
+    log.append(f"time step {sim.dt:.4g} s after expansion ({dt_safety} x critical)")
+    # isotropic compression to the target porosity (exact: from the chamber's volume)
+    solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
+    v_target = solid / (1.0 - spec.porosity)
+    rate = strain_per_step / sim.dt                              # [1/s]
+    top, rings = walls[1], [w for w in walls if isinstance(w, CylinderWall)]
+    chunk = 100
+    for _ in range(100_000):
+        if chamber_volume(spec, walls) <= v_target * (1.0 + 1e-9):   # the last chunk ends on it to round-off
+            break
+        height = top.point[2] - walls[0].point[2]
+        # remaining volumetric strain over 3 axes -> steps at this rate (at least one chunk)
+        remaining = 1.0 - (v_target / chamber_volume(spec, walls)) ** (1.0 / 3.0)
+        steps = int(max(1, min(chunk, math.ceil(remaining / strain_per_step))))
+        top.normal_speed = rate * height * min(1.0, remaining / (steps * strain_per_step))
+        for ring in rings:
+            ring.normal_speed = -rate * ring.radius * min(1.0, remaining / (steps * strain_per_step))
+        sim.run(steps)
+        if progress:
+            progress("compress", v_target / chamber_volume(spec, walls), 1.0)
+    top.normal_speed = 0.0
+    for ring in rings:
+        ring.normal_speed = 0.0
+    log.append(f"compressed to porosity {1.0 - solid / chamber_volume(spec, walls):.4f} "
+               f"(target {spec.porosity}), chamber radius {rings[0].radius:.5f} m, height "
+               f"{top.point[2] - walls[0].point[2]:.5f} m")
+    sim.set_friction(contact.friction)
+    sim.run(settle_steps)
+    height = top.point[2] - walls[0].point[2]
+    por = porosity_by_zone(sim.ordered("x"), sim.ordered("radius"), spec.zones, (0.0, height))
+    result = SpecimenResult(sim, por, sim.contacts_per_particle(), time.perf_counter() - t0, log)
+    return result

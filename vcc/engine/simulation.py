@@ -1,0 +1,557 @@
+"""The step loop: kernels over plain arrays, orchestrated from Python once per step (never per particle)."""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from domain import Box, SerialDomain
+
+from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance, ViscousDamping
+from vcc.engine.errors import SimulationError
+from vcc.engine.failure import write_state
+from vcc.engine.forces import FIXED_POINT_BITS, WALL_FIXED_POINT_BITS, contact_counts, pair_energy, pair_forces, wall_forces
+from vcc.engine.integrate import ROT_FIXED, ROT_FREE, ROT_RESISTED, bad_particles, drift, kick
+from vcc.engine.neighbor import build_pairs, pair_keys, spatial_order, transfer_history
+from vcc.engine.particles import Particles
+from vcc.engine.state import ParticleState, sphere_mass_inertia
+from vcc.engine.walls import CylinderWall, PlaneWall, Wall, WallReading
+
+ROTATION_MODES = {"free": ROT_FREE, "resisted": ROT_RESISTED, "fixed": ROT_FIXED}
+PHASES = ("integrate", "halo", "neighbor", "pairs", "walls")
+
+
+@dataclass(frozen=True)
+class RunSettings:
+    """How to integrate. Every field is checked before any particle is made."""
+
+    dt: float                                  # time step [s]
+    gravity: tuple = (0.0, 0.0, 0.0)           # [m/s^2]
+    rotation: str = "free"                     # "free", "resisted" (rolling resistance) or "fixed"
+    local_damping: float = 0.0                 # PFC local damping alpha in [0, 1) [-]
+    skin: float | None = None                  # neighbour skin [m]; default 0.1 x smallest diameter
+    density_scale: float = 1.0                 # multiply masses and inertias (larger stable dt) [-]
+    max_initial_overlap: float = 0.05          # largest overlap / smaller radius allowed at start [-]
+    v_limit: float | None = None               # runaway speed [m/s]; default 1 radius per 2 steps
+    class_ratio: float = 2.0                   # radius ratio within one neighbour size class [-]
+    sort_every: int = 20                       # spatially sort particles every this many rebuilds [-]
+    sort_min_particles: int = 4096             # ...when a rank owns at least this many (smaller ones fit cache)
+
+    def __post_init__(self):
+        def fail(field, allowed):
+            raise ValueError(f"RunSettings.{field} = {getattr(self, field)!r} is not allowed: {allowed}")
+        if not (isinstance(self.dt, (int, float)) and math.isfinite(self.dt) and self.dt > 0):
+            fail("dt", "must be a time step > 0 [s]")
+        if self.rotation not in ROTATION_MODES:
+            fail("rotation", f"one of {sorted(ROTATION_MODES)}")
+        if not (0.0 <= self.local_damping < 1.0):
+            fail("local_damping", "must lie in [0, 1)")
+        if self.skin is not None and not (self.skin > 0):
+            fail("skin", "must be > 0 [m]")
+        if not (self.density_scale > 0):
+            fail("density_scale", "must be > 0")
+        if not (self.max_initial_overlap > 0):
+            fail("max_initial_overlap", "must be > 0")
+        if self.class_ratio < 1.2:
+            fail("class_ratio", "must be >= 1.2")
+        if len(tuple(self.gravity)) != 3:
+            fail("gravity", "three components [m/s^2]")
+
+
+class Simulation:
+    """A DEM run: particles, contact model, walls, box, and the step loop."""
+
+    def __init__(self, particles: Particles, contact: ContactModel, settings: RunSettings,
+                 walls: tuple[Wall, ...] = (), box: Box | None = None, wall_contact: ContactModel | None = None,
+                 domain=None, verbose: bool = True, failure_path: str | None = "vcc_failure.h5"):
+        self.settings = settings
+        self.contact = contact
+        self.walls = list(walls)
+        self.box = box
+        self.domain = domain if domain is not None else SerialDomain(box)
+        self.verbose = verbose and self.domain.rank == 0
+        self.failure_path = failure_path
+        rot = ROTATION_MODES[settings.rotation]
+        if rot == ROT_RESISTED and contact.rolling is None:
+            raise ValueError("RunSettings.rotation = 'resisted' is not allowed without ContactModel.rolling: "
+                             "give a RollingResistance, or choose rotation 'free' or 'fixed'")
+        if rot != ROT_RESISTED and contact.rolling is not None:
+            raise ValueError(f"RunSettings.rotation = {settings.rotation!r} is not allowed with "
+                             "ContactModel.rolling set: rolling resistance needs rotation 'resisted'")
+        self.rotation = rot
+        self.params = contact.pack()
+        wc = wall_contact if wall_contact is not None else contact
+        self.wall_params = np.zeros((max(len(self.walls), 1), self.params.size))
+        self.wall_contact = wc
+        for k, wall in enumerate(self.walls):
+            self.wall_params[k] = self._wall_model(wall).pack()
+
+        # --- state ---
+        n = len(particles)
+        s = ParticleState(int(n * 1.15) + 16, n_walls=len(self.walls))
+        s.n_local = n
+        mass, inertia = sphere_mass_inertia(particles.radius, particles.density)
+        for name, value in (("gid", particles.gid), ("x", particles.x), ("v", particles.v), ("w", particles.w),
+                            ("radius", particles.radius), ("mass", mass * settings.density_scale),
+                            ("inertia", inertia * settings.density_scale), ("mu_r", particles.mu_r),
+                            ("psi", particles.psi), ("zone", particles.zone)):
+            getattr(s, name)[:n] = value
+        if rot == ROT_FIXED:
+            s.w[:n] = 0.0
+        self.state = s
+        # every rank is handed the same particles: global figures come from the full set
+        r_all = particles.radius
+        if n == 0:
+            raise ValueError("Particles has no particle: at least one is needed")
+        self.skin = settings.skin if settings.skin is not None else 0.2 * float(r_all.min())
+        self._size_dependent(float(r_all.min()), float(r_all.max()))
+        self.n_global = n
+        self.inv_q = np.zeros(0)
+        # time step
+        m_min = float((mass * settings.density_scale).min())
+        i_min = float((inertia * settings.density_scale).min())
+        self.mass_min, self.inertia_min = m_min, i_min   # [kg], [kg m^2]: critical time steps of added walls
+        rho_min = float((particles.density * settings.density_scale).min())
+        self.rho_min = rho_min
+        self.dt_critical = contact.critical_time_step(m_min, self.r_min, self.r_max, i_min, rho_min)
+        self.dt = settings.dt
+        if self.dt > self.dt_critical:
+            raise ValueError(f"RunSettings.dt = {self.dt:.4g} s is not allowed: above the critical time step "
+                             f"{self.dt_critical:.4g} s of this packing and contact model (use <= "
+                             f"{0.2 * self.dt_critical:.3g} s, i.e. a safety factor 0.2)")
+        self.v_limit = settings.v_limit if settings.v_limit is not None else 0.5 * self.r_min / self.dt
+        self.gravity = np.asarray(settings.gravity, float)
+        if self.verbose:
+            print(f"vcc: {n} particles, radius {self.r_min:.4g}-{self.r_max:.4g} m, "
+                  f"{len(self.class_rmax)} size class(es); dt = {self.dt:.4g} s = "
+                  f"{self.dt / self.dt_critical:.3f} x critical {self.dt_critical:.4g} s")
+        # contacts
+        self.pair_p = np.zeros(0, np.int32)
+        self.pair_q = np.zeros(0, np.int32)
+        self.ht = np.zeros((0, 3))
+        self.hr = np.zeros((0, 3))
+        self.n_pairs = 0
+        self.n_owned_pairs = 0
+        self.n_contacts = 0
+        self.step_count = 0
+        self.time = 0.0
+        self.rebuilds = 0
+        self.wall_acc = np.zeros((max(len(self.walls), 1), 5), np.int64)
+        self.wall_n = np.zeros(max(len(self.walls), 1), np.int64)
+        self.phase_seconds = dict.fromkeys(PHASES, 0.0)
+        self._force_failure = []
+        if self.domain.size > 1:
+            self._warm_compile_rank0_first()
+        self.domain.setup(s, self.interaction_range)
+        self._rebuild(first=True)
+        self._check_initial_overlap()
+        # forces of the initial state; dt = 0 so that no contact history advances before time does
+        self._compute_forces(dt=0.0)
+        self._check_force_failure()
+
+    def _wall_model(self, wall):
+        m = wall.contact if wall.contact is not None else self.wall_contact
+        return m if wall.friction is None else m.with_friction(wall.friction)
+
+    def _force_scale(self, radius):
+        """Force [N] at 5 % overlap of a grain of ``radius`` [m]: the largest over the grain law and the walls
+        with a contact model of their own (a stiff penetrometer), so the fixed-point range covers both."""
+        scale = self.contact.force_scale(radius)
+        for wall in self.walls:
+            if wall.contact is not None:
+                scale = np.maximum(scale, wall.contact.force_scale(radius))
+        return scale
+
+    def critical_time_step(self) -> float:
+        """Critical time step [s] of the current packing (sizes change in radius expansion) and contact models,
+        the walls' own included."""
+        crit = self.contact.critical_time_step(self.mass_min, self.r_min, self.r_max, self.inertia_min, self.rho_min)
+        for wall in self.walls:
+            if wall.contact is not None:
+                crit = min(crit, wall.contact.critical_time_step(self.mass_min, self.r_min, self.r_max,
+                                                                 self.inertia_min, self.rho_min))
+        return crit
+
+    def set_time_step(self, dt: float) -> None:
+        """Change the time step [s] between steps (after radius expansion the grains are heavier and the
+        stable step longer); refused above the critical time step."""
+        crit = self.critical_time_step()
+        if not (math.isfinite(dt) and 0 < dt <= crit):
+            raise ValueError(f"time step = {dt!r} s is not allowed: must lie in (0, {crit:.4g}] s, the critical "
+                             "time step of the current packing")
+        self.dt_critical = crit
+        self.dt = float(dt)
+        self.settings = dataclasses.replace(self.settings, dt=self.dt)   # what a checkpoint saves
+        if self.settings.v_limit is None:
+            self.v_limit = 0.5 * self.r_min / self.dt
+
+    def add_walls(self, walls) -> None:
+        """Add walls to a running simulation (the penetrometer after consolidation). They act from the next
+        force evaluation on; their contact model (``wall.contact`` or the simulation's wall contact) must keep
+        the time step below its critical value."""
+        walls = list(walls)
+        if not walls:
+            return
+        s = self.state
+        for wall in walls:
+            m = self._wall_model(wall)
+            crit = m.critical_time_step(self.mass_min, self.r_min, self.r_max, self.inertia_min)
+            if self.dt > crit:
+                raise ValueError(f"wall {wall.name!r}: the time step {self.dt:.4g} s is above the critical time step "
+                                 f"{crit:.4g} s of its contacts with the lightest grain: lower dt or the wall's "
+                                 "stiffness")
+        n_old = len(self.walls)
+        self.walls.extend(walls)
+        n_new = len(self.walls)
+        params = np.zeros((n_new, self.params.size))
+        params[:n_old] = self.wall_params[:n_old]
+        for k, wall in enumerate(walls):
+            params[n_old + k] = self._wall_model(wall).pack()
+        self.wall_params = params
+        for name in ("wall_ht", "wall_hr"):
+            old = getattr(s, name)
+            new = np.zeros((old.shape[0], n_new, 3))
+            new[:, :n_old] = old[:, :n_old]
+            setattr(s, name, new)
+        s.n_walls = n_new
+        self.wall_acc = np.zeros((n_new, 5), np.int64)
+        self.wall_n = np.zeros(n_new, np.int64)
+        # the new walls may widen the fixed-point range: re-express the last forces in the new quanta
+        inv_q = 2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local])
+        if not np.array_equal(inv_q, self.inv_q):
+            ratio = (inv_q / self.inv_q)[:, None]
+            s.f_int[: s.n_local] = np.rint(s.f_int[: s.n_local] * ratio).astype(np.int64)
+            s.t_int[: s.n_local] = np.rint(s.t_int[: s.n_local] * ratio).astype(np.int64)
+            self.inv_q = inv_q
+        self._size_dependent(self.r_min, self.r_max)
+
+    def _size_dependent(self, r_min: float, r_max: float) -> None:
+        """Everything derived from the global radius range [m]: size classes, ranges, wall quanta."""
+        self.r_min, self.r_max = r_min, r_max
+        self.interaction_range = 2.0 * r_max + self.skin
+        if self.box is not None:
+            self.box.check_interaction_range(self.interaction_range)
+        ratio = self.settings.class_ratio
+        n_cls = int(math.floor(math.log(r_max / r_min) / math.log(ratio) + 1e-12)) + 1
+        self.class_rmax = np.minimum(r_min * ratio ** np.arange(1, n_cls + 1), r_max)
+        # fixed-point quanta of the wall sums (particles have their own, see forces.py)
+        f_scale = self._force_scale(r_max)
+        self.q_wall = f_scale * 2.0**-WALL_FIXED_POINT_BITS                  # [N]
+        self.q_stiff = f_scale / (0.05 * r_max) * 2.0**-WALL_FIXED_POINT_BITS  # [N/m]
+
+    # ------------------------------------------------------------------ scheduled changes between steps
+    def scale_radii(self, factor) -> None:
+        """Multiply every owned radius by ``factor`` [-] (scalar or one per owned row), at constant density.
+
+        Radius expansion for specimen generation. Collective; call between steps. The neighbour list is
+        rebuilt and the forces re-evaluated without advancing contact history.
+        """
+        s = self.state
+        n = s.n_local
+        f = np.broadcast_to(np.asarray(factor, float), (n,))
+        if not np.all(f > 0):
+            raise ValueError(f"scale_radii factor = {factor!r} is not allowed: must be > 0")
+        s.radius[:n] *= f
+        s.mass[:n] *= f**3
+        s.inertia[:n] *= f**5
+        lo_hi = self.domain.max_array(np.array([-s.radius[:n].min(initial=np.inf), s.radius[:n].max(initial=0.0),
+                                                -s.mass[:n].min(initial=np.inf), -s.inertia[:n].min(initial=np.inf)]))
+        self.mass_min, self.inertia_min = -float(lo_hi[2]), -float(lo_hi[3])
+        self._size_dependent(-float(lo_hi[0]), float(lo_hi[1]))
+        self._rebuild()
+        self._compute_forces(dt=0.0)
+        self._check_force_failure()
+
+    def set_friction(self, mu: float) -> None:
+        """Change the particle-particle sliding friction [-] (e.g. reduced while a specimen is made)."""
+        self.contact = self.contact.with_friction(mu)
+        self.params = self.contact.pack()
+
+    # ------------------------------------------------------------------ neighbour list
+    def _rebuild(self, first: bool = False, wrap_positions: bool = True, history=None) -> None:
+        """Neighbour build. history: (keys, ht, hr) to carry over instead of the current pair table's
+        (a restart hands over the checkpointed contacts)."""
+        s = self.state
+        t0 = time.perf_counter()
+        if history is None:
+            history = (pair_keys(self.pair_p, self.pair_q, self.n_pairs, s.gid), self.ht, self.hr)
+        # rows are permuted for memory locality: address particles by global id (sim.ordered), not by row
+        if self.settings.sort_every and s.n_local >= self.settings.sort_min_particles \
+                and (first or self.rebuilds % self.settings.sort_every == 0):
+            s.permute_local(spatial_order(s.x, s.n_local, 2.0 * self.r_min + self.skin))
+        t1 = time.perf_counter()
+        history = self.domain.rebuild_halo(s, self.r_max, self.skin, history,
+                                           work=None if first else self._work, wrap_positions=wrap_positions)
+        old_keys, old_ht, old_hr = history
+        ghost_owner = self.domain.ghost_owner
+        t2 = time.perf_counter()
+        cls_all = size_classes_of(s.radius[: s.n_total], self.r_min, self.settings.class_ratio,
+                                  len(self.class_rmax))
+        cap = max(len(self.pair_p), 8 * s.n_local + 64)
+        while True:
+            pp = np.empty(cap, np.int32)
+            pq = np.empty(cap, np.int32)
+            count = build_pairs(s.x, s.shift, s.radius, s.gid, cls_all, self.class_rmax, s.n_local, s.n_total,
+                                ghost_owner, self.skin, pp, pq)
+            if count <= cap:
+                break
+            cap = int(count * 1.15) + 64   # grow and build again: no pair is dropped
+        # pairs among owned particles first: they can be evaluated while the halo is in flight
+        ghostly = (pp[:count] >= s.n_local) | (pq[:count] >= s.n_local)
+        order = np.argsort(ghostly, kind="stable")
+        pp[:count] = pp[:count][order]
+        pq[:count] = pq[:count][order]
+        self.n_owned_pairs = int(count - ghostly.sum())
+        new_keys = pair_keys(pp, pq, count, s.gid)
+        ht = np.empty((count, 3))
+        hr = np.empty((count, 3))
+        transfer_history(old_keys, old_ht, old_hr, new_keys, ht, hr)
+        self.pair_p, self.pair_q, self.ht, self.hr, self.n_pairs = pp, pq, ht, hr, count
+        if wrap_positions:
+            s.x0[: s.n_local] = s.x[: s.n_local]
+        self.inv_q = 2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local])
+        self.rebuilds += 0 if first else 1
+        t3 = time.perf_counter()
+        self.phase_seconds["halo"] += t2 - t1
+        self.phase_seconds["neighbor"] += (t1 - t0) + (t3 - t2)
+
+    def _work(self) -> np.ndarray:
+        """Estimated work of each owned particle: 1 + its candidate pairs (for load balancing)."""
+        n = self.state.n_local
+        p, q = self.pair_p[: self.n_pairs], self.pair_q[: self.n_pairs]
+        w = 1.0 + np.bincount(p[p < n], minlength=n)[:n] + np.bincount(q[q < n], minlength=n)[:n]
+        return w.astype(float)
+
+    def _warm_compile_rank0_first(self) -> None:
+        """Let rank 0 fill numba's cache before the other ranks compile, so ranks never race on it."""
+        if self.domain.rank == 0:
+            warm_compile()
+        self.domain.barrier()
+
+    def _check_initial_overlap(self) -> None:
+        s = self.state
+        p, q = self.pair_p[: self.n_pairs], self.pair_q[: self.n_pairs]
+        d = (s.x[q] - s.x[p]) + (s.shift[q] - s.shift[p])
+        dist = np.sqrt((d * d).sum(axis=1))
+        ratio = (s.radius[p] + s.radius[q] - dist) / np.minimum(s.radius[p], s.radius[q])
+        bad = np.flatnonzero(ratio > self.settings.max_initial_overlap)
+        msg = None
+        if len(bad):
+            k = bad[np.argmax(ratio[bad])]
+            msg = (
+                f"initial overlap of particles {s.gid[p[k]]} and {s.gid[q[k]]} is {ratio[k]:.3g} x the smaller "
+                f"radius, which is not allowed: RunSettings.max_initial_overlap = "
+                f"{self.settings.max_initial_overlap} ({len(bad)} pair(s) exceed it on this rank)")
+        msgs = [m for m in self.domain.allgather(msg) if m]
+        if msgs:
+            raise ValueError(msgs[0])
+
+    # ------------------------------------------------------------------ forces
+    def _compute_forces(self, dt: float | None = None, overlap_halo: bool = False) -> None:
+        s = self.state
+        dt = self.dt if dt is None else dt
+        n = s.n_local
+        t0 = time.perf_counter()
+        s.f_int[:n] = 0
+        s.t_int[:n] = 0
+        args = (s.x, s.shift, s.v, s.w, s.radius, s.mass, s.mu_r, s.gid, n, self.domain.ghost_owner, self.params,
+                self.ht, self.hr, dt, s.f_int, s.t_int, self.inv_q)
+        split = self.n_owned_pairs if overlap_halo else 0
+        nc, bad = pair_forces(self.pair_p, self.pair_q, 0, split, *args) if split else (0, -1)
+        if overlap_halo:
+            th = time.perf_counter()
+            self.domain.finish_refresh(s)
+            self.phase_seconds["halo"] += time.perf_counter() - th
+            t0 += time.perf_counter() - th
+        nc2, bad2 = pair_forces(self.pair_p, self.pair_q, split, self.n_pairs, *args)
+        self.n_contacts = nc + nc2
+        bad = bad if bad >= 0 else bad2
+        t1 = time.perf_counter()
+        wbad = -1
+        if self.walls:
+            table = np.array([w.row() for w in self.walls])
+            self.wall_acc[:] = 0
+            self.wall_n[:] = 0
+            wbad = wall_forces(n, s.x, s.v, s.w, s.radius, s.mass, s.mu_r, table, self.wall_params,
+                               s.wall_ht, s.wall_hr, dt, s.f_int, s.t_int, self.inv_q, self.wall_acc,
+                               self.wall_n, 1.0 / self.q_wall, 1.0 / self.q_stiff)
+            acc = self.domain.sum_int(self.wall_acc)
+            counts = self.domain.sum_int(self.wall_n)
+            for k, wall in enumerate(self.walls):
+                wall.reading = WallReading(force=acc[k, :3] * self.q_wall, stiffness=float(acc[k, 4]) * self.q_stiff,
+                                           contacts=int(counts[k]), normal_force=float(acc[k, 3]) * self.q_wall)
+        self.phase_seconds["pairs"] += t1 - t0
+        self.phase_seconds["walls"] += time.perf_counter() - t1
+        # reported at the next step's collective (or by run()), so a healthy step costs no extra reduction
+        self._force_failure = [r for r in (bad, wbad) if r >= 0]
+
+    def _check_force_failure(self) -> None:
+        """Collective: stop every rank if any found a force runaway in the last evaluation."""
+        if self.domain.any(bool(self._force_failure)):
+            self._fail("a contact force left the fixed-point range (runaway overlap)", self._force_failure)
+
+    # ------------------------------------------------------------------ step loop
+    def step(self) -> None:
+        s = self.state
+        n = s.n_local
+        half = 0.5 * self.dt
+        g = self.gravity
+        a = self.settings.local_damping
+        fixed = self.rotation == ROT_FIXED
+        t0 = time.perf_counter()
+        kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
+             g[0], g[1], g[2], fixed)
+        disp2, bad = drift(n, s.x, s.v, s.x0, self.dt, self.v_limit, s.w, s.rotation)
+        self.phase_seconds["integrate"] += time.perf_counter() - t0
+        self.step_count += 1
+        self.time += self.dt
+        # one collective per step: the largest displacement and any failure flag (a force runaway found in
+        # the last force evaluation, or a bad position/velocity now)
+        disp2, failed = self.domain.max_array(np.array([disp2, float(bad >= 0 or bool(self._force_failure))]))
+        if failed:   # every rank is here
+            if self.domain.any(bool(self._force_failure)):
+                self._fail("a contact force left the fixed-point range (runaway overlap)", self._force_failure)
+            self._fail("a particle's position or velocity is not finite or exceeds the runaway speed "
+                       f"{self.v_limit:.3g} m/s")
+        for wall in self.walls:
+            if wall.controller is not None:
+                wall.normal_speed = float(wall.controller(wall, wall.reading, self.dt))
+            wall.advance(self.dt)
+        if disp2 > (0.5 * self.skin) ** 2:
+            self._rebuild()
+            self._compute_forces()
+        else:
+            # overlap: ghost messages travel while the pairs among owned particles are evaluated
+            t1 = time.perf_counter()
+            self.domain.start_refresh(s)
+            self.phase_seconds["halo"] += time.perf_counter() - t1
+            self._compute_forces(overlap_halo=True)
+        t2 = time.perf_counter()
+        n = s.n_local   # migration may have changed it
+        kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
+             g[0], g[1], g[2], fixed)
+        self.phase_seconds["integrate"] += time.perf_counter() - t2
+
+    def run(self, steps: int, callback=None, every: int = 0) -> None:
+        """Advance ``steps`` steps; call ``callback(sim)`` every ``every`` steps (a scheduled output step)."""
+        for k in range(int(steps)):
+            self.step()
+            if callback is not None and every and self.step_count % every == 0:
+                callback(self)
+        self._check_force_failure()
+
+    # ------------------------------------------------------------------ diagnostics
+    def forces(self) -> np.ndarray:
+        """Contact force on each owned particle [N] (without gravity)."""
+        s = self.state
+        return s.f_int[: s.n_local] / self.inv_q[:, None]
+
+    def torques(self) -> np.ndarray:
+        s = self.state
+        return s.t_int[: s.n_local] * (s.radius[: s.n_local] / self.inv_q)[:, None]
+
+    def kinetic_energy(self) -> float:
+        """Translational + rotational kinetic energy [J], summed exactly (the same on any rank count)."""
+        s = self.state
+        n = s.n_local
+        e = 0.5 * s.mass[:n] * (s.v[:n] ** 2).sum(axis=1) + 0.5 * s.inertia[:n] * (s.w[:n] ** 2).sum(axis=1)
+        return self.domain.sum_exact(e)
+
+    def elastic_energy(self) -> float:
+        """Energy stored in the particle-pair springs [J], summed exactly."""
+        s = self.state
+        e = np.zeros(self.n_pairs)
+        pair_energy(self.pair_p, self.pair_q, self.n_pairs, s.x, s.shift, s.radius, s.gid, s.n_local,
+                    self.domain.ghost_owner, self.params, self.ht, e)
+        return self.domain.sum_exact(e)
+
+    def coordination(self) -> np.ndarray:
+        """Number of touching particle partners of each owned particle."""
+        s = self.state
+        counts = np.zeros(s.n_local, np.int64)
+        contact_counts(self.pair_p, self.pair_q, self.n_pairs, s.x, s.shift, s.radius, s.n_local,
+                       self.domain.ghost_owner, counts)
+        return counts
+
+    def contacts_per_particle(self) -> float:
+        """Mean number of touching particle partners per particle (walls excluded)."""
+        total = self.domain.sum_int(np.array([self.coordination().sum(), self.state.n_local], np.int64))
+        return float(total[0]) / max(1, int(total[1]))
+
+    def ordered(self, name: str) -> np.ndarray:
+        """An owned field ordered by global id (gathered on rank 0 in parallel)."""
+        return self.domain.gather_by_gid(self.state, name)
+
+    def checksum(self) -> str:
+        """SHA-256 (first 16 hex digits) of gid, x, v, w of all particles ordered by global id."""
+        parts = [self.ordered(k) for k in ("gid", "x", "v", "w")]
+        if parts[0] is None:
+            return ""
+        h = hashlib.sha256()
+        for p in parts:
+            h.update(np.ascontiguousarray(p).tobytes())
+        return h.hexdigest()[:16]
+
+    # ------------------------------------------------------------------ failure
+    def _fail(self, reason: str, rows=()) -> None:
+        s = self.state
+        n = s.n_local
+        bad = sorted(set(bad_particles(n, s.x, s.v, self.v_limit)) | set(int(r) for r in rows))
+        gids = sorted(g for part in self.domain.allgather([int(s.gid[i]) for i in bad[:20]]) for g in part)[:20]
+        path = None
+        if self.failure_path:
+            path = write_state(self.failure_path, self, reason=reason)
+        msg = (f"step {self.step_count}: {reason}; particles (global ids) {gids if gids else 'none flagged'}"
+               + (f"; last state written to {path}" if path else ""))
+        raise SimulationError(msg, self.step_count, gids, path)
+
+
+def size_classes_of(radius, r_min, class_ratio, n_cls):
+    cls = np.floor(np.log(radius / r_min) / math.log(class_ratio) + 1e-12).astype(np.int32)
+    return np.clip(cls, 0, n_cls - 1)
+
+
+# --------------------------------------------------------------------------------------------- warm-up
+_warmups: list = []      # extra warm-up functions of the layers above (e.g. vcc.analysis.fields)
+_compiled = False
+
+
+def register_warmup(fn) -> None:
+    """Add ``fn(sim)`` to what :func:`warm_compile` runs on its tiny simulations (kernels of upper layers)."""
+    if fn not in _warmups:
+        _warmups.append(fn)
+
+
+def warm_compile() -> None:
+    """Run every kernel once on two tiny packings, one periodic, one between a floor and a cylinder wall
+    (fills numba's cache; cheap once cached). Done once per process; later calls return at once."""
+    global _compiled
+    if _compiled:
+        return
+    model = ContactModel(LinearSpring(kn=1.0e5, ks=2.0e4), friction=0.5,
+                         damping=ViscousDamping(normal_rate=2.0e5, shear_rate=1.0e5),
+                         rolling=RollingResistance(kr_factor=1.0, gamma_r=0.05))
+    g = np.stack(np.meshgrid(*[np.arange(4)] * 3, indexing="ij"), -1).reshape(-1, 3) * 1.0e-3 + 5e-4
+    r = np.full(len(g), 0.5e-3)
+    v = 0.01 * (np.random.default_rng(4321).random((len(r), 3)) - 0.5)
+    settings = RunSettings(dt=2.5e-7, rotation="resisted", skin=1.0e-4, max_initial_overlap=0.2)
+    periodic = Simulation(Particles(x=g, radius=r, density=2650.0, v=v, mu_r=0.1), model, settings,
+                          box=Box((0.0,) * 3, (4e-3,) * 3, (True, True, True)), verbose=False, failure_path=None)
+    periodic.run(3)
+    periodic._rebuild()       # a neighbour rebuild with the spatial sort (not reached in 3 steps)
+    periodic.run(1)
+    periodic.contacts_per_particle()
+    periodic.checksum()
+    walls = (PlaneWall(point=(0.0, 0.0, 0.0), normal=(0.0, 0.0, 1.0)),
+             CylinderWall(point=(2e-3, 2e-3, 0.0), radius=2.6e-3))
+    walled = Simulation(Particles(x=g, radius=r * 0.9, density=2650.0, v=v, mu_r=0.1), model,
+                        dataclasses.replace(settings, gravity=(0.0, 0.0, -9.81)), walls=walls,
+                        wall_contact=model, verbose=False, failure_path=None)
+    walled.run(3)
+    for fn in _warmups:
+        fn(periodic)
+    _compiled = True

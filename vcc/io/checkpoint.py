@@ -1,0 +1,715 @@
+"""Checkpoint and restart in HDF5: a restart continues bit for bit like the uninterrupted run, on any rank count.
+
+    write_checkpoint(sim, path)                  collective; rank 0 writes one file, atomically
+    read_checkpoint(path) -> Checkpoint          validated in full (or ValueError), never half read
+    restart(path, contact, settings, ...)        -> Simulation continuing from the file
+    install_signal_checkpoint(sim, path)         SIGTERM/SIGINT/SIGUSR1 request a checkpoint (a flag only)
+    CheckpointSchedule(every_steps, path)        sim.run(n, callback=schedule, every=1): periodic checkpoints,
+                                                 and on a signal a checkpoint on every rank, then a stop
+
+What is saved (one file, whatever the number of ranks that wrote it):
+  /particles   every particle ordered by global id: gid, x, v, w, radius, mass, inertia (after density
+               scaling), mu_r, psi, zone, x0 (position at the last neighbour build, so the next build comes
+               at the same step), f_int, t_int (the fixed-point contact force and torque of the last force
+               evaluation: the first half kick after a restart uses them), wall_ht, wall_hr (wall contact
+               history, (N, n_walls, 3))
+  /contacts    the pair contact history: key = (gid_lo << 32) | gid_hi, ht, hr; one row per pair (a pair
+               held by two ranks is kept once); pairs whose history is all +0.0 (candidates not touching)
+               are left out, as a rebuild gives them +0.0 anyway
+  /walls/<k>   class, name, point, normal or axis, radius, span, velocity, normal_speed, friction, the last
+               reading (force, stiffness, contacts, normal force: a servo reads it at the next step) and, if
+               the wall's controller has state()/set_state(), its state as JSON
+  attributes   format name and version, step, time, rebuilds, contacts, ranks that wrote it, RunSettings and
+               the contact model (JSON), the packed contact parameters (particles' and each wall's), the
+               box, units, a SHA-256 of all datasets, and -- written last, after a flush -- complete = 1
+
+Controller protocol: a wall controller (any callable (wall, reading, dt) -> normal speed) that keeps state
+between steps (an integral term, a stage counter, ...) makes it survive a restart by defining
+``state() -> dict`` (JSON-serialisable: numbers, strings, lists, dicts; floats round-trip exactly) and
+``set_state(dict)``. A controller without them is assumed stateless. Controllers are code, not data: the
+restart gets them from the walls (or the walls factory) it is given.
+
+Signals: SIGTERM, SIGINT and SIGUSR1 only set a flag; CheckpointSchedule agrees on it across ranks every
+``check_every`` steps, writes the checkpoint and raises CheckpointInterrupt (a SystemExit, status 1). Under
+Open MPI send SIGUSR1 to mpiexec (it forwards it to every rank; a SIGTERM to mpiexec kills the ranks at
+once), or SIGTERM to the ranks themselves (a batch system's srun does): one rank is enough.
+
+Exactness: a restart rebuilds the neighbour list from x0 (the positions at the last build, as the
+uninterrupted run did), carries the saved history into it, then puts the current positions back without
+wrapping them; forces are not re-evaluated (a force evaluation, even with dt = 0, re-projects the tangential
+history into the tangent plane and moves its last bits), the saved fixed-point forces and wall readings are
+restored instead.
+"""
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import json
+import math
+import os
+import signal
+import warnings
+from dataclasses import dataclass, field
+
+import h5py
+import numpy as np
+
+FORMAT = "vcc-checkpoint"
+VERSION = 1
+
+# per-particle datasets: name -> (trailing shape, dtype, unit)
+PARTICLE_FIELDS = {
+    "gid": ((), np.int64, "1"),
+    "x": ((3,), np.float64, "m"),
+    "v": ((3,), np.float64, "m/s"),
+    "w": ((3,), np.float64, "rad/s"),
+    "radius": ((), np.float64, "m"),
+    "mass": ((), np.float64, "kg"),
+    "inertia": ((), np.float64, "kg m^2"),
+    "mu_r": ((), np.float64, "1"),
+    "psi": ((), np.float64, "1"),
+    "zone": ((), np.int32, "1"),
+    "x0": ((3,), np.float64, "m"),
+    "rotation": ((3,), np.float64, "rad"),
+    "f_int": ((3,), np.int64, "force quantum of the particle (see vcc/forces.py)"),
+    "t_int": ((3,), np.int64, "torque quantum of the particle (force quantum x radius)"),
+}
+WALL_HISTORY = {"wall_ht": "m", "wall_hr": "N m"}
+# datasets added after version 1 files were first written: absent means zero
+OPTIONAL_DATASETS = {"particles/rotation": ((3,), np.float64)}
+WALL_CLASSES = ("PlaneWall", "CylinderWall", "ConeTipWall", "ShaftWall")
+CONTACT_FIELDS = {"key": ((), np.int64, "1: (gid_lo << 32) | gid_hi"), "ht": ((3,), np.float64, "m"),
+                  "hr": ((3,), np.float64, "N m")}
+
+
+class CheckpointInterrupt(SystemExit):
+    """Raised on every rank after a signal-requested checkpoint was written: exit status 1, the message
+    (naming the file) printed by rank 0 only (``quiet`` on the others)."""
+
+    def __init__(self, message: str, path: str, signum: int, quiet: bool = False):
+        super().__init__(1 if quiet else message)
+        self.message = message
+        self.path = path
+        self.signum = signum
+
+    def __str__(self):
+        return self.message
+
+
+# ---------------------------------------------------------------------------------------------- writing
+def _describe(obj):
+    """JSON-able echo of a (nested) dataclass, with class names."""
+    if dataclasses.is_dataclass(obj) and not isinstance(obj, type):
+        out = {"class": type(obj).__name__}
+        for f in dataclasses.fields(obj):
+            out[f.name] = _describe(getattr(obj, f.name))
+        return out
+    if isinstance(obj, (list, tuple)):
+        return [_describe(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, (np.floating, np.integer, np.bool_)):
+        return obj.item()
+    if obj is None or isinstance(obj, (bool, int, float, str)):
+        return obj
+    return repr(obj)
+
+
+def _json(obj) -> str:
+    return json.dumps(obj, default=lambda o: o.tolist() if hasattr(o, "tolist") else repr(o))
+
+
+def _digest(datasets: dict) -> str:
+    """SHA-256 of every dataset (name, dtype, shape, bytes), in name order."""
+    h = hashlib.sha256()
+    for name in sorted(datasets):
+        a = np.ascontiguousarray(datasets[name])
+        h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _wall_record(wall) -> dict:
+    from vcc.engine.walls import ConeTipWall, CylinderWall, PlaneWall, ShaftWall
+    rec = {"class": type(wall).__name__, "name": wall.name,
+           "velocity": np.asarray(wall.velocity, float), "normal_speed": float(wall.normal_speed),
+           "friction": np.nan if wall.friction is None else float(wall.friction),
+           "has_friction": wall.friction is not None, "point": np.asarray(wall.point, float)}
+    if isinstance(wall, PlaneWall):
+        rec["normal"] = np.asarray(wall.normal, float)
+        rec["hole_radius"] = float(wall.hole_radius)
+    elif isinstance(wall, (CylinderWall, ShaftWall)):
+        rec["axis"] = np.asarray(wall.axis, float)
+        rec["radius"] = float(wall.radius)
+        rec["span"] = np.asarray(wall.span, float)
+    elif isinstance(wall, ConeTipWall):
+        rec["axis"] = np.asarray(wall.axis, float)
+        rec["radius"] = float(wall.radius)
+        rec["half_angle"] = float(wall.half_angle)
+    else:
+        raise TypeError(f"a checkpoint cannot save a wall of class {type(wall).__name__}: "
+                        f"only {', '.join(WALL_CLASSES)}")
+    r = wall.reading
+    if r is not None:
+        rec["reading_force"] = np.asarray(r.force, float)
+        rec["reading_stiffness"] = float(r.stiffness)
+        rec["reading_contacts"] = int(r.contacts)
+        rec["reading_normal_force"] = float(r.normal_force)
+    c = wall.controller
+    rec["has_controller"] = c is not None
+    if c is not None:
+        rec["controller_class"] = type(c).__name__
+        if callable(getattr(c, "state", None)):
+            rec["controller_state"] = _json(c.state())
+    return rec
+
+
+def _local_part(sim) -> dict:
+    """This rank's owned particles and pair history (pairs with any non-zero history bit)."""
+    from vcc.engine.neighbor import pair_keys
+    s = sim.state
+    n = s.n_local
+    part = {name: np.array(getattr(s, name)[:n]) for name in PARTICLE_FIELDS}
+    part["wall_ht"] = np.array(s.wall_ht[:n])
+    part["wall_hr"] = np.array(s.wall_hr[:n])
+    m = sim.n_pairs
+    keys = pair_keys(sim.pair_p, sim.pair_q, m, s.gid)
+    ht, hr = sim.ht[:m], sim.hr[:m]
+    # bitwise test: -0.0 is kept (a rebuild would give +0.0)
+    live = (ht.view(np.int64) != 0).any(axis=1) | (hr.view(np.int64) != 0).any(axis=1)
+    part["key"], part["ht"], part["hr"] = keys[live], np.array(ht[live]), np.array(hr[live])
+    return part
+
+
+def _gather(domain, obj):
+    """Everything to rank 0 (a list over ranks there, None elsewhere); allgather where no comm is exposed."""
+    comm = getattr(domain, "comm", None)
+    if comm is not None and getattr(domain, "size", 1) > 1:
+        return comm.gather(obj, root=0)
+    out = domain.allgather(obj)
+    return out if domain.rank == 0 else None
+
+
+def write_checkpoint(sim, path: str) -> str:
+    """Collective: write the whole run state to ``path`` (rank 0 writes) and return the path on every rank.
+
+    Written to ``path + '.tmp'``, flushed, marked complete, fsynced, then renamed over ``path``: a write
+    killed half way never leaves a half file under the real name. A failure on rank 0 raises on every rank.
+    """
+    path = os.fspath(path)
+    parts = _gather(sim.domain, _local_part(sim))
+    error = None
+    if sim.domain.rank == 0:
+        try:
+            _write_file(sim, path, parts)
+        except Exception as exc:  # noqa: BLE001 - reported on every rank below
+            error = f"checkpoint {path} could not be written: {type(exc).__name__}: {exc}"
+    errors = [e for e in sim.domain.allgather(error) if e]
+    if errors:
+        raise OSError(errors[0])
+    return path
+
+
+def _write_file(sim, path: str, parts: list) -> None:
+    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
+    order = np.argsort(cat["gid"], kind="stable")
+    particles = {k: cat[k][order] for k in list(PARTICLE_FIELDS) + list(WALL_HISTORY)}
+    if len(np.unique(particles["gid"])) != len(order) or len(order) != sim.n_global:
+        raise RuntimeError(f"{len(order)} particle rows gathered for {sim.n_global} particles: a particle is "
+                           "missing or owned twice")
+    keys, first = np.unique(cat["key"], return_index=True)   # sorted, one row per pair
+    contacts = {"key": keys, "ht": cat["ht"][first], "hr": cat["hr"][first]}
+    datasets = {f"particles/{k}": v for k, v in particles.items()}
+    datasets.update({f"contacts/{k}": v for k, v in contacts.items()})
+    walls = [_wall_record(w) for w in sim.walls]
+
+    tmp = path + ".tmp"
+    try:
+        _write_tmp(sim, tmp, datasets, walls, len(order), len(keys))
+        with open(tmp, "rb+") as fh:
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
+
+
+def _write_tmp(sim, tmp: str, datasets: dict, walls: list, n_particles: int, n_pairs: int) -> None:
+    with h5py.File(tmp, "w") as f:
+        a = f.attrs
+        a["format"] = FORMAT
+        a["version"] = VERSION
+        a["complete"] = 0
+        a["step"] = int(sim.step_count)
+        a["time"] = float(sim.time)
+        a["time_unit"] = "s"
+        a["rebuilds"] = int(sim.rebuilds)
+        a["n_contacts"] = int(sim.n_contacts)
+        a["n_particles"] = n_particles
+        a["n_pairs"] = n_pairs
+        a["n_walls"] = len(walls)
+        a["ranks"] = int(sim.domain.size)
+        a["settings"] = _json({k: _describe(getattr(sim.settings, k)) for k in sim.settings.__dataclass_fields__})
+        a["settings_units"] = _json({"dt": "s", "gravity": "m/s^2", "skin": "m", "v_limit": "m/s"})
+        a["contact"] = _json(_describe(sim.contact))
+        a["contact_params"] = np.asarray(sim.params, float)
+        a["wall_params"] = np.asarray(sim.wall_params, float)     # per wall, after wall_contact and friction
+        if sim.box is not None:
+            a["box_lo"] = np.asarray(sim.box.lo, float)
+            a["box_hi"] = np.asarray(sim.box.hi, float)
+            a["box_periodic"] = np.asarray(sim.box.periodic, np.int8)
+            a["box_unit"] = "m"
+        from vcc import __version__
+        a["vcc_version"] = __version__
+        for name, data in datasets.items():
+            d = f.create_dataset(name, data=data)
+            group, leaf = name.split("/")
+            table = PARTICLE_FIELDS if group == "particles" else CONTACT_FIELDS
+            d.attrs["unit"] = table[leaf][2] if leaf in table else WALL_HISTORY[leaf]
+        g = f.create_group("walls")
+        for k, rec in enumerate(walls):
+            wg = g.create_group(str(k))
+            for key, value in rec.items():
+                wg.attrs[key] = value
+            wg.attrs["units"] = _json({"point": "m", "velocity": "m/s", "normal_speed": "m/s", "radius": "m",
+                                       "span": "m", "reading_force": "N", "reading_stiffness": "N/m",
+                                       "reading_normal_force": "N"})
+        a["sha256"] = _digest(datasets)
+        f.flush()
+        a["complete"] = 1          # last: a file without it was never finished
+        f.flush()
+
+
+# ---------------------------------------------------------------------------------------------- reading
+@dataclass
+class Checkpoint:
+    """The content of a checkpoint file, read and checked in full."""
+
+    path: str
+    version: int
+    step: int
+    time: float
+    rebuilds: int
+    n_contacts: int
+    ranks: int
+    particles: dict            # name -> array, ordered by gid (PARTICLE_FIELDS + wall_ht, wall_hr)
+    contacts: dict             # key, ht, hr
+    walls: list                # one dict per wall (see _wall_record)
+    settings: dict             # RunSettings fields
+    contact: dict              # the contact model's echo
+    contact_params: np.ndarray
+    wall_params: np.ndarray
+    box: dict | None = None    # lo, hi, periodic
+    attrs: dict = field(default_factory=dict)
+
+    def __len__(self):
+        return len(self.particles["gid"])
+
+    def run_settings(self):
+        from vcc.engine.simulation import RunSettings
+        kw = dict(self.settings)
+        kw["gravity"] = tuple(kw.get("gravity", (0.0, 0.0, 0.0)))
+        return RunSettings(**{k: v for k, v in kw.items() if k in RunSettings.__dataclass_fields__})
+
+    def make_box(self):
+        if self.box is None:
+            return None
+        from domain import Box
+        return Box(tuple(self.box["lo"].tolist()), tuple(self.box["hi"].tolist()),
+                   tuple(bool(p) for p in self.box["periodic"]))
+
+    def make_particles(self, density_scale: float = 1.0):
+        """vcc.Particles with the saved gid, x, v, w, radius, mu_r, psi, zone and a density giving (up to
+        rounding) the saved mass; restart() overwrites mass and inertia with the saved bits."""
+        from vcc.engine.particles import Particles
+        p = self.particles
+        r = p["radius"]
+        rho = p["mass"] / (4.0 / 3.0 * math.pi * r**3) / density_scale
+        return Particles(x=p["x"], radius=r, density=rho, v=p["v"], w=p["w"], mu_r=p["mu_r"], psi=p["psi"],
+                         zone=p["zone"], gid=p["gid"])
+
+    def make_walls(self, without_controllers: bool = False):
+        """Walls of the saved classes and state. Controllers are code: a checkpoint of walls that had one
+        is refused here (give restart() the walls, or a walls factory) unless ``without_controllers`` (the
+        caller attaches them before the restart)."""
+        from vcc.engine.walls import ConeTipWall, CylinderWall, PlaneWall, ShaftWall
+        out = []
+        for rec in self.walls:
+            if rec["has_controller"] and not without_controllers:
+                raise ValueError(f"restart from {self.path}: wall {rec['name']!r} was driven by a controller "
+                                 f"({rec.get('controller_class')}), which a checkpoint cannot hold: give restart() "
+                                 "walls= or walls_factory= with that controller")
+            common = dict(name=rec["name"], velocity=tuple(rec["velocity"]),
+                          friction=float(rec["friction"]) if rec["has_friction"] else None)
+            if rec["class"] == "PlaneWall":
+                w = PlaneWall(point=rec["point"], normal=rec["normal"],
+                              hole_radius=float(rec.get("hole_radius", 0.0)), **common)
+            elif rec["class"] == "ConeTipWall":
+                w = ConeTipWall(point=rec["point"], axis=rec["axis"], radius=float(rec["radius"]),
+                                half_angle=float(rec["half_angle"]), **common)
+            else:
+                cls = CylinderWall if rec["class"] == "CylinderWall" else ShaftWall
+                w = cls(point=rec["point"], axis=rec["axis"], radius=float(rec["radius"]),
+                        span=tuple(rec["span"].tolist()), **common)
+            out.append(w)
+        return out
+
+
+def _refuse(path, what):
+    return ValueError(f"checkpoint {path} is refused: {what}")
+
+
+def read_checkpoint(path: str) -> Checkpoint:
+    """Read and check a checkpoint file; ValueError (naming the file and the problem) for a file that is not
+    HDF5 or truncated, of another format, of a newer version, never completed, inconsistent, or corrupt."""
+    path = os.fspath(path)
+    if not os.path.isfile(path):
+        raise FileNotFoundError(f"checkpoint {path} not found")
+    try:
+        f = h5py.File(path, "r")
+    except Exception as exc:  # noqa: BLE001 - h5py raises OSError for most, anything is a refusal
+        raise _refuse(path, f"not a readable HDF5 file (truncated or corrupt?): {exc}") from None
+    try:
+        with f:
+            return _read_open(path, f)
+    except ValueError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - a damaged dataset, a missing key, ...
+        raise _refuse(path, f"damaged or incomplete content: {type(exc).__name__}: {exc}") from None
+
+
+def _attr_str(v):
+    return v.decode() if isinstance(v, bytes) else str(v)
+
+
+def _read_open(path: str, f) -> Checkpoint:
+    a = f.attrs
+    fmt = _attr_str(a["format"]) if "format" in a else None
+    if fmt != FORMAT:
+        raise _refuse(path, f"format is {fmt!r}, not {FORMAT!r} (not a vcc checkpoint)")
+    version = int(a["version"]) if "version" in a else -1
+    if version > VERSION:
+        raise _refuse(path, f"format version {version} is newer than this vcc reads ({VERSION}): update vcc")
+    if version < 1:
+        raise _refuse(path, f"format version {version} is not valid")
+    if int(a.get("complete", 0)) != 1:
+        raise _refuse(path, "incomplete: no completeness marker (the write was interrupted)")
+    n = int(a["n_particles"])
+    n_pairs = int(a["n_pairs"])
+    n_walls = int(a["n_walls"])
+    datasets = {}
+    for group, table, length in (("particles", dict(PARTICLE_FIELDS), n), ("contacts", CONTACT_FIELDS, n_pairs)):
+        names = list(table) + (list(WALL_HISTORY) if group == "particles" else [])
+        for name in names:
+            key = f"{group}/{name}"
+            if key not in f and key in OPTIONAL_DATASETS:
+                datasets[key] = np.zeros((length,) + OPTIONAL_DATASETS[key][0], OPTIONAL_DATASETS[key][1])
+                continue
+            if key not in f:
+                raise _refuse(path, f"dataset {key} is missing")
+            data = f[key][()]
+            if name in WALL_HISTORY:
+                shape, dtype = (n_walls, 3), np.float64
+            else:
+                shape, dtype = table[name][0], table[name][1]
+            if data.shape != (length,) + tuple(shape):
+                raise _refuse(path, f"dataset {key} has shape {data.shape}, expected {(length,) + tuple(shape)} "
+                                    "(inconsistent lengths)")
+            if data.dtype != dtype:
+                raise _refuse(path, f"dataset {key} has type {data.dtype}, expected {np.dtype(dtype)}")
+            datasets[key] = data
+    digest = _digest(datasets)
+    if "sha256" not in a or _attr_str(a["sha256"]) != digest:
+        raise _refuse(path, "the data do not match the stored SHA-256 (corrupt)")
+    gid = datasets["particles/gid"]
+    if n and not np.all(np.diff(gid) > 0):
+        raise _refuse(path, "particles are not ordered by unique global id")
+    keys = datasets["contacts/key"]
+    if n_pairs and not np.all(np.diff(keys) > 0):
+        raise _refuse(path, "contact keys are not sorted and unique")
+    if "walls" not in f or len(f["walls"]) != n_walls:
+        raise _refuse(path, f"walls group does not hold {n_walls} walls")
+    walls = []
+    for k in range(n_walls):
+        rec = {}
+        for key, value in f["walls"][str(k)].attrs.items():
+            value = _attr_str(value) if isinstance(value, (bytes, str)) else value
+            rec[key] = value
+        rec["has_friction"] = bool(rec["has_friction"])
+        rec["has_controller"] = bool(rec.get("has_controller", False))
+        if rec["class"] not in WALL_CLASSES:
+            raise _refuse(path, f"wall {k} has unknown class {rec['class']!r}")
+        walls.append(rec)
+    box = None
+    if "box_lo" in a:
+        box = {"lo": np.asarray(a["box_lo"], float), "hi": np.asarray(a["box_hi"], float),
+               "periodic": np.asarray(a["box_periodic"]).astype(bool)}
+    return Checkpoint(
+        path=path, version=version, step=int(a["step"]), time=float(a["time"]), rebuilds=int(a["rebuilds"]),
+        n_contacts=int(a["n_contacts"]), ranks=int(a["ranks"]),
+        particles={k.split("/")[1]: v for k, v in datasets.items() if k.startswith("particles/")},
+        contacts={k.split("/")[1]: v for k, v in datasets.items() if k.startswith("contacts/")},
+        walls=walls, settings=json.loads(_attr_str(a["settings"])), contact=json.loads(_attr_str(a["contact"])),
+        contact_params=np.asarray(a["contact_params"], float), wall_params=np.asarray(a["wall_params"], float),
+        box=box,
+        attrs={k: (_attr_str(v) if isinstance(v, (bytes, str)) else v) for k, v in a.items()})
+
+
+# ---------------------------------------------------------------------------------------------- restart
+def differences(ck: Checkpoint, contact, settings) -> list:
+    """What differs between the checkpoint's run and the given contact model and settings."""
+    out = []
+    if not np.array_equal(np.asarray(contact.pack(), float), ck.contact_params):
+        out.append("contact model parameters")
+    for k in settings.__dataclass_fields__:
+        saved = ck.settings.get(k)
+        now = _describe(getattr(settings, k))
+        if json.loads(_json(now)) != saved:
+            out.append(f"RunSettings.{k}: {saved!r} in the checkpoint, {now!r} now")
+    return out
+
+
+def restart(path, contact, settings=None, walls=None, box=None, domain=None, *, walls_factory=None,
+            strict: bool = False, **kw):
+    """A Simulation continuing from checkpoint ``path``, bit for bit, on any number of ranks.
+
+    contact: the ContactModel (code, not stored; its packed parameters are compared with the file's).
+    settings: RunSettings (None: the checkpoint's). walls: a list of walls (their state is overwritten with
+    the saved one; controllers are kept), or a callable (checkpoint) -> walls, or None: plain walls rebuilt
+    from the file (no controllers). walls_factory: the same as a callable ``walls``. box: None -> the saved
+    box. domain: None -> domain.make_domain(box) (an MPIDomain under mpiexec). strict: a different contact
+    model or RunSettings raises instead of warning. Other keywords go to Simulation (wall_contact, verbose,
+    failure_path). Every rank reads the file.
+    """
+    from domain import make_domain
+
+    from vcc.engine.simulation import Simulation
+    ck = read_checkpoint(path)
+    if settings is None:
+        settings = ck.run_settings()
+
+    def report(diff):
+        if diff:
+            msg = f"restart from {ck.path}: differs from the checkpointed run ({'; '.join(diff)}): not bit for bit"
+            if strict:
+                raise ValueError(msg)
+            warnings.warn(msg, stacklevel=3)
+
+    report(differences(ck, contact, settings))
+    if walls_factory is not None:
+        walls = walls_factory
+    if callable(walls):
+        walls = walls(ck)
+    walls = list(ck.make_walls() if walls is None else walls)
+    if len(walls) != len(ck.walls):
+        raise ValueError(f"restart from {ck.path}: {len(walls)} walls given, the checkpoint has {len(ck.walls)}")
+    report([f"wall {w.name!r}: controller {rec.get('controller_class') if rec['has_controller'] else None} in "
+            f"the checkpoint, {type(w.controller).__name__ if w.controller is not None else None} now"
+            for w, rec in zip(walls, ck.walls) if rec["has_controller"] != (w.controller is not None)])
+    if box is None:
+        box = ck.make_box()
+    if domain is None:
+        domain = make_domain(box)
+    # the saved state may be compressed beyond the initial-overlap limit: it is not an initial state
+    build = dataclasses.replace(settings, max_initial_overlap=math.inf)
+    sim = Simulation(ck.make_particles(settings.density_scale), contact, build, walls=walls, box=box,
+                     domain=domain, **kw)
+    sim.settings = settings
+    if sim.wall_params.shape != ck.wall_params.shape or not np.array_equal(sim.wall_params, ck.wall_params):
+        report(["wall contact parameters (wall_contact or a wall's friction)"])
+    restore(sim, ck)
+    return sim
+
+
+def _rows_of(ck: Checkpoint, gids: np.ndarray) -> np.ndarray:
+    all_gid = ck.particles["gid"]
+    idx = np.searchsorted(all_gid, gids)
+    idx = np.minimum(idx, len(all_gid) - 1)
+    if not np.array_equal(all_gid[idx], gids):
+        raise ValueError(f"restart from {ck.path}: the simulation holds particles the checkpoint does not")
+    return idx
+
+
+def restore(sim, ck: Checkpoint) -> None:
+    """Collective: put checkpoint ``ck`` into ``sim`` (built from ck's particles), ready for its next step.
+
+    Owned rows get every saved field by gid; walls get their saved state; the neighbour list is rebuilt at the
+    last build's positions x0 with the saved history (rebuild_with_history); the saved fixed-point forces,
+    wall readings and counters are put back. No force is re-evaluated.
+    """
+    from vcc.engine.walls import WallReading
+    s = sim.state
+    n = s.n_local
+    if s.wall_ht.shape[1] != len(ck.walls) or len(sim.walls) != len(ck.walls):
+        raise ValueError(f"restart from {ck.path}: the simulation has {len(sim.walls)} walls, "
+                         f"the checkpoint {len(ck.walls)}")
+    total = int(sim.domain.sum_int(np.array([n], np.int64))[0])
+    if total != len(ck):
+        raise ValueError(f"restart from {ck.path}: the simulation has {total} particles, the checkpoint {len(ck)}")
+    rows = _rows_of(ck, s.gid[:n])
+    p = ck.particles
+    for name in PARTICLE_FIELDS:
+        getattr(s, name)[:n] = p[name][rows]
+    s.wall_ht[:n] = p["wall_ht"][rows]
+    s.wall_hr[:n] = p["wall_hr"][rows]
+    for wall, rec in zip(sim.walls, ck.walls):
+        _restore_wall(wall, rec, ck.path)
+    c = ck.contacts
+    keys, ht, hr = c["key"], c["ht"], c["hr"]
+    if sim.domain.size > 1:
+        # this rank's share: pairs with a particle it owns (migration carries them on to the new owner)
+        mine = np.isin(keys >> 32, s.gid[:n]) | np.isin(keys & 0xFFFFFFFF, s.gid[:n])
+        keys, ht, hr = keys[mine], ht[mine], hr[mine]
+    rebuild_with_history(sim, keys, ht, hr, positions=ck)
+    if hasattr(sim.domain, "_rebuilds"):
+        sim.domain._rebuilds = ck.rebuilds + 1   # the rebalancing cadence of the uninterrupted run
+    # the forces of the last evaluation (migration does not carry them): restored, not recomputed
+    n = s.n_local
+    rows = _rows_of(ck, s.gid[:n])
+    s.f_int[:n] = p["f_int"][rows]
+    s.t_int[:n] = p["t_int"][rows]
+    for wall, rec in zip(sim.walls, ck.walls):
+        if "reading_force" in rec:
+            wall.reading = WallReading(force=np.array(rec["reading_force"], float),
+                                       stiffness=float(rec["reading_stiffness"]),
+                                       contacts=int(rec["reading_contacts"]),
+                                       normal_force=float(rec["reading_normal_force"]))
+    sim.n_contacts = ck.n_contacts
+    sim._force_failure = []
+    sim.step_count = ck.step
+    sim.time = ck.time
+    sim.rebuilds = ck.rebuilds
+
+
+def _restore_wall(wall, rec: dict, path: str) -> None:
+    if type(wall).__name__ != rec["class"]:
+        raise ValueError(f"restart from {path}: wall {wall.name!r} is a {type(wall).__name__}, "
+                         f"the checkpoint's is a {rec['class']}")
+    wall.point = np.array(rec["point"], float)
+    wall.velocity = np.array(rec["velocity"], float)
+    wall.normal_speed = float(rec["normal_speed"])
+    wall.friction = float(rec["friction"]) if rec["has_friction"] else None
+    if rec["class"] == "PlaneWall":
+        wall.normal = np.array(rec["normal"], float)
+        wall.hole_radius = float(rec.get("hole_radius", 0.0))
+    else:
+        wall.axis = np.array(rec["axis"], float)
+        wall.radius = float(rec["radius"])
+        if "half_angle" in rec:
+            wall.half_angle = float(rec["half_angle"])
+        if "span" in rec:
+            wall.span = tuple(float(v) for v in rec["span"])
+    if "controller_state" in rec:
+        c = wall.controller
+        if c is None or not callable(getattr(c, "set_state", None)):
+            raise ValueError(f"restart from {path}: wall {wall.name!r} had a controller with state "
+                             f"({rec.get('controller_class')}); give the walls with a controller that has "
+                             "set_state()")
+        c.set_state(json.loads(rec["controller_state"]))
+
+
+def rebuild_with_history(sim, keys, ht, hr, positions=None) -> None:
+    """Collective: rebuild halo and neighbour list at the positions of the last build (x0), with an explicit
+    contact history (keys = (gid_lo << 32) | gid_hi, ht, hr), then put the current positions back.
+
+    It runs Simulation._rebuild(first=True, wrap_positions=False, history=...) (so the pair table is whatever
+    the step loop expects: ordering, owned-pair split, ...) with the checkpointed history. first=True: no
+    rebalancing and no rebuild counted. The candidate pairs are
+    found where the uninterrupted run found them (at x0): the next build is triggered by displacement from
+    x0, so a list built at the current positions could miss a pair that closes before it. ``positions``: a
+    Checkpoint whose x is put back by gid (else the current owned x is kept and put back).
+    """
+    s = sim.state
+    n = s.n_local
+    if positions is None:
+        gid_now = s.gid[:n].copy()
+        order = np.argsort(gid_now)
+        gid_sorted, x_sorted = gid_now[order], s.x[:n][order].copy()
+    else:
+        gid_sorted, x_sorted = positions.particles["gid"], positions.particles["x"]
+    history = (np.asarray(keys, np.int64), np.ascontiguousarray(ht, float), np.ascontiguousarray(hr, float))
+    domain = sim.domain
+    s.x[:n] = s.x0[:n]
+    sim._rebuild(first=True, wrap_positions=False, history=history)
+    # the current (unwrapped) positions back, owned rows by gid (migration and sorting moved rows), then
+    # into the ghosts
+    n = s.n_local
+    idx = np.searchsorted(gid_sorted, s.gid[:n])
+    s.x[:n] = x_sorted[idx]
+    domain.refresh_halo(s)
+
+
+# ---------------------------------------------------------------------------------------------- signals
+# SIGUSR1 too: Open MPI's mpiexec forwards it to every rank, while a SIGTERM to mpiexec kills the ranks
+DEFAULT_SIGNALS = tuple(s for s in (signal.SIGTERM, signal.SIGINT, getattr(signal, "SIGUSR1", None)) if s)
+
+
+class SignalFlag:
+    """Set by SIGTERM/SIGINT: a checkpoint is wanted. A second signal of the same run stops at once."""
+
+    def __init__(self, path: str | None):
+        self.path = path
+        self.signum = None
+        self._previous = {}
+
+    def __call__(self, signum, frame):
+        if self.signum is not None:
+            raise KeyboardInterrupt(f"second signal {signal.Signals(signum).name}: stopping without checkpoint")
+        self.signum = signum
+
+    @property
+    def requested(self) -> bool:
+        return self.signum is not None
+
+    def restore(self) -> None:
+        """Put the previous signal handlers back."""
+        for sig, handler in self._previous.items():
+            signal.signal(sig, handler)
+        self._previous = {}
+
+
+def install_signal_checkpoint(sim, path: str | None = None, signals=None) -> SignalFlag:
+    """On SIGTERM/SIGINT set a flag (sim.checkpoint_signal) that a CheckpointSchedule turns into a checkpoint
+    at ``path`` (None: the schedule's path) on every rank, followed by CheckpointInterrupt. Main thread only."""
+    if signals is None:
+        signals = DEFAULT_SIGNALS
+    flag = SignalFlag(None if path is None else os.fspath(path))
+    for sig in signals:
+        flag._previous[sig] = signal.signal(sig, flag)
+    sim.checkpoint_signal = flag
+    return flag
+
+
+class CheckpointSchedule:
+    """A run callback (``sim.run(n, callback=schedule, every=1)``): a checkpoint every ``every_steps`` steps,
+    and when a signal was caught (install_signal_checkpoint) a checkpoint on every rank, then
+    CheckpointInterrupt. The signal flag is agreed by all ranks with one sim.domain.any() every
+    ``check_every`` steps (the latency of a stop, in steps). ``path`` may contain ``{step}``."""
+
+    def __init__(self, every_steps: int, path: str, check_every: int = 10):
+        if every_steps < 0 or check_every < 1:
+            raise ValueError("CheckpointSchedule: every_steps must be >= 0 (0: none) and check_every >= 1")
+        self.every_steps = int(every_steps)
+        self.path = os.fspath(path)
+        self.check_every = int(check_every)
+        self.written = []
+
+    def path_at(self, step: int, path: str | None = None) -> str:
+        return (path or self.path).format(step=step)
+
+    def __call__(self, sim) -> None:
+        step = sim.step_count
+        if self.every_steps and step % self.every_steps == 0:
+            self.written.append(write_checkpoint(sim, self.path_at(step)))
+        flag = getattr(sim, "checkpoint_signal", None)
+        if flag is not None and step % self.check_every == 0 and sim.domain.any(flag.requested):
+            signums = [s for s in sim.domain.allgather(flag.signum) if s is not None]
+            signum = signums[0] if signums else signal.SIGTERM
+            path = self.path_at(step, flag.path)
+            if not (self.written and self.written[-1] == path and self.every_steps and step % self.every_steps == 0):
+                self.written.append(write_checkpoint(sim, path))
+            flag.signum = None
+            raise CheckpointInterrupt(f"vcc: {signal.Signals(signum).name} at step {step}: checkpoint written to "
+                                      f"{path}; continue with vcc.io.checkpoint.restart({path!r}, ...)", path, signum,
+                                      quiet=sim.domain.rank != 0)
