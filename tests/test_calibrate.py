@@ -16,7 +16,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import vcc.element.calibrate as cal
+import vcc.cli.calibrate as cal
 from vcc.element.calibrate import MeasuredCurve, calibrate, misfit, read_measured
 from vcc.element.triaxial import TriaxialResult, TriaxialSpec, run_triaxial
 

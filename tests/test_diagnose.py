@@ -18,6 +18,7 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
+from vcc.cli import diagnose as diagnose_cli
 from vcc.diagnose import core as dg
 from vcc.analysis import measured as ms
 
@@ -306,7 +307,7 @@ def test_cli_diagnose_cpt(tmp_path):
     f = ms.write_measured(meas, tmp_path / "m.csv")
     jobfile = tmp_path / "job.toml"
     jobfile.write_text(dg.toml_dumps(base.to_dict()))
-    rc = dg.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o"), "--cpt-simulator",
+    rc = diagnose_cli.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o"), "--cpt-simulator",
                   "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary"])
     assert rc == 0
     js = json.loads((tmp_path / "o" / "diagnosis.json").read_text())
@@ -314,13 +315,13 @@ def test_cli_diagnose_cpt(tmp_path):
     assert (tmp_path / "o" / "diagnosis.md").is_file() and (tmp_path / "o" / "extended_job.toml").is_file()
     # in the double, BC3 and a larger chamber both scale qc and fs alike: with both candidates the two must come
     # out on top with a low confidence (their sensitivity directions are parallel), not a confident pick
-    rc = dg.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o3"), "--cpt-simulator",
+    rc = diagnose_cli.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o3"), "--cpt-simulator",
                   "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary,chamber_size"])
     js = json.loads((tmp_path / "o3" / "diagnosis.json").read_text())
     assert rc == 0 and js["confidence"] < 0.75, js["summary"]
     assert {r["name"] for r in js["ranking"][:2]} == {"lateral_boundary", "chamber_size"}
     # bad input: exit 2 with a message
-    assert dg.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o2")]) == 2
+    assert diagnose_cli.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o2")]) == 2
 
 
 # ============================================================================================ hidden effects (real)

@@ -47,13 +47,10 @@ the cone code plugs in when it exists. All values are SI.
 """
 from __future__ import annotations
 
-import argparse
 import dataclasses
 import hashlib
-import importlib
 import json
 import math
-import sys
 import time
 import tomllib
 from dataclasses import dataclass, field, replace
@@ -62,7 +59,7 @@ from typing import Callable, Protocol, runtime_checkable
 
 import numpy as np
 
-from vcc.analysis.measured import MeasuredCPT, MeasuredTriaxial, read_measured
+from vcc.analysis.measured import MeasuredCPT, MeasuredTriaxial
 
 __all__ = [
     "Candidate",
@@ -81,7 +78,6 @@ __all__ = [
     "write_job",
     "write_report",
     "toml_dumps",
-    "main",
 ]
 
 
@@ -1709,63 +1705,3 @@ def write_report(diag: Diagnosis, model, out) -> dict:
            f"degrees of freedom nu1 = {diag.nu[0]:.1f}, nu2 = {diag.nu[1]:.1f}. See vcc/diagnose.py.", ""]
     (out / "diagnosis.md").write_text("\n".join(md), encoding="utf-8")
     return {"markdown": out / "diagnosis.md", "json": out / "diagnosis.json", "job": job, "png": pngs}
-
-
-# =============================================================================================== CLI
-def _import_callable(spec: str):
-    if ":" not in spec:
-        raise ValueError(f"--cpt-simulator {spec!r}: expected MODULE:FUNCTION")
-    mod, fn = spec.split(":", 1)
-    obj = getattr(importlib.import_module(mod), fn)
-    if not callable(obj):
-        raise ValueError(f"--cpt-simulator {spec!r}: {fn} is not callable")
-    return obj
-
-
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="vcc diagnose", description="Compare a model with measured data, name the "
-                                "cause of the misfit, fit the extension and write a report.")
-    p.add_argument("measured", nargs="+", metavar="MEASURED", help="measured-data CSV files (vcc/measured.py)")
-    p.add_argument("--job", required=True, help="baseline job (TOML): a vcc triaxial job (jobs/triaxial_ticino.toml) "
-                   "or a chamber job (jobs/small_chamber.toml, needs --cpt-simulator)")
-    p.add_argument("--out", default="out/diagnose", help="output folder (default out/diagnose)")
-    p.add_argument("--fit-on", default=None, help="name of the test to rank and fit on (default: the first)")
-    p.add_argument("--candidates", default=None, help="comma-separated candidates (default: all that apply): "
-                   + ", ".join(CANDIDATES))
-    p.add_argument("--repeats", type=int, default=2, help="baseline repeats with other seeds (default 2)")
-    p.add_argument("--max-fit-runs", type=int, default=3, help="runs for the fit (default 3)")
-    p.add_argument("--alpha", type=float, default=0.01, help="significance level (default 0.01)")
-    p.add_argument("--cpt-simulator", default=None, metavar="MODULE:FUNCTION",
-                   help="the CPT simulator for chamber jobs: a callable job -> (depth, qc, fs)")
-    p.add_argument("--no-cache", action="store_true", help="do not read or write OUT/runs")
-    return p
-
-
-def main(argv=None) -> int:
-    """``vcc diagnose MEASURED... --job JOB --out DIR``; exit 0 when done, 2 on bad input."""
-    args = build_parser().parse_args(argv)
-    try:
-        tests = [read_measured(m) for m in args.measured]
-        sim = _import_callable(args.cpt_simulator) if args.cpt_simulator else None
-        model = load_model(args.job, cpt_simulator=sim)
-        settings = DiagnoseSettings(repeats=args.repeats, max_fit_runs=args.max_fit_runs, alpha=args.alpha)
-        cands = args.candidates.split(",") if args.candidates else None
-    except (ValueError, OSError, ImportError, AttributeError) as exc:
-        print(f"vcc diagnose: error: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    cache = RunCache(None if args.no_cache else out / "runs")
-    try:
-        diag = diagnose(tests, model, candidates=cands, fit_on=args.fit_on or 0, settings=settings, cache=cache,
-                        progress=lambda m: print(f"vcc diagnose: {m}", flush=True))
-    except ValueError as exc:
-        print(f"vcc diagnose: error: {exc}", file=sys.stderr)
-        return 2
-    paths = write_report(diag, model, out)
-    print(diag.summary)
-    print(f"wrote {paths['markdown']}, {paths['json']}" + (f", {paths['job']}" if paths["job"] else ""))
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -32,21 +32,17 @@ column.
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import os
-import sys
 import time
 from dataclasses import dataclass, field, replace
-from pathlib import Path
 
 import numpy as np
 
-from vcc.element.triaxial import TriaxialResult, TriaxialSpec, load_job, run_triaxial
+from vcc.element.triaxial import TriaxialResult, TriaxialSpec, run_triaxial
 
 __all__ = ["MeasuredCurve", "read_measured", "misfit", "calibrate", "CalibrationResult", "CalibrationRun",
-           "DEFAULT_BOUNDS", "main"]
+           "DEFAULT_BOUNDS"]
 
 # parameter -> (default bounds, default xtol); all dimensionless
 DEFAULT_BOUNDS = {
@@ -385,41 +381,3 @@ def calibrate(measured, spec: TriaxialSpec, fit=("friction",), bounds=None, max_
     return CalibrationResult(fitted=final, misfit=runs[k_best].misfit, parts=runs[k_best].parts, runs=runs,
                              converged=converged_all, best=results[k_best], spec=replace(spec, **final),
                              seconds=time.perf_counter() - t0)
-
-
-# =========================================================================================================
-# command line
-# =========================================================================================================
-def main(argv=None) -> int:
-    """``vcc calibrate MEASURED.csv --job JOB [--fit friction[,rolling_a,...]] [--max-runs N] [--out DIR]``."""
-    ap = argparse.ArgumentParser(prog="vcc calibrate", description="Fit the sliding friction (and optionally the "
-                                 "rolling law a, b or one mu_r) of a triaxial job to a measured curve.")
-    ap.add_argument("measured", metavar="MEASURED",
-                    help="measured curve CSV (eps_a, q, p or sigma3, eps_v[, rotation])")
-    ap.add_argument("--job", required=True, help="triaxial job file (TOML), e.g. jobs/triaxial_ticino.toml")
-    ap.add_argument("--fit", default="friction", help="comma-separated parameters (default friction)")
-    ap.add_argument("--max-runs", type=int, default=8, help="simulations at most (default 8)")
-    ap.add_argument("--out", default="out", help="output folder (default out)")
-    args = ap.parse_args(argv)
-    try:
-        measured = read_measured(args.measured)
-        job = load_job(args.job)
-        fit = tuple(f.strip() for f in args.fit.split(",") if f.strip())
-        res = calibrate(measured, job.spec, fit=fit, max_runs=args.max_runs)
-    except (OSError, ValueError) as exc:
-        print(f"vcc calibrate: error: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    stem = out / f"{job.name}_calibrated"
-    res.best.to_csv(f"{stem}.csv")
-    res.best.plot(f"{stem}.png")
-    with open(f"{stem}.json", "w", encoding="utf-8") as fh:
-        json.dump(res.to_json(), fh, indent=2)
-    print(res.summary())
-    print(f"vcc calibrate: wrote {stem}.csv, .png, .json")
-    return 0 if res.converged else 1
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -48,13 +48,11 @@ rotation inside and outside.
 """
 from __future__ import annotations
 
-import argparse
 import ast
 import csv
 import json
 import math
 import os
-import sys
 import time
 import tomllib
 from dataclasses import dataclass, fields, replace
@@ -75,7 +73,7 @@ __all__ = ["TriaxialSpec", "TriaxialResult", "Prepared", "prepare", "build_simul
            "series_table", "plot_series", "TriaxialJob", "TriaxialJobError", "load_job", "job_from_dict",
            "inertial_number", "strain_rate_for", "box_strains", "wall_stresses", "principal_stresses",
            "mass_median_diameter", "local_deviatoric_strain", "homogeneous_gradient", "accumulate_rotation",
-           "compose_rotation", "rotation_angle", "TrimmedServo", "SERIES", "main"]
+           "compose_rotation", "rotation_angle", "TrimmedServo", "SERIES"]
 
 SERIES = ("free", "single_low", "single_high", "variable_low", "variable_high", "fixed")
 WALL_NAMES = ("x-", "x+", "y-", "y+", "bottom", "top")
@@ -1254,55 +1252,3 @@ def load_job(path) -> TriaxialJob:
     except tomllib.TOMLDecodeError as exc:
         raise TriaxialJobError("<file>", f"{path}: not valid TOML: {exc}") from None
     return job_from_dict(data, source=str(path))
-
-
-# =========================================================================================================
-# command line
-# =========================================================================================================
-def main(argv=None) -> int:
-    """``vcc triaxial JOB.toml [--preset NAME | --series] [--out DIR]``."""
-    ap = argparse.ArgumentParser(prog="vcc triaxial", description="Drained triaxial compression of a DEM element "
-                                 "(six servo walls) with grain rotations and the shear band; writes CSV, HDF5 and "
-                                 "PNG per case.")
-    ap.add_argument("job", metavar="JOB", help="triaxial job file (TOML), e.g. jobs/triaxial_ticino.toml")
-    g = ap.add_mutually_exclusive_group()
-    g.add_argument("--preset", choices=list(ROTATION_PRESETS), help="rotation preset (default: the job's)")
-    g.add_argument("--series", action="store_true", help="run the job's series of rotation presets")
-    ap.add_argument("--out", default="out", help="output folder (default out)")
-    ap.add_argument("--quiet", action="store_true", help="no progress line")
-    args = ap.parse_args(argv)
-    try:
-        job = load_job(args.job)
-    except (OSError, ValueError) as exc:
-        print(f"vcc triaxial: error: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    t0 = time.perf_counter()
-
-    def progress(stage, done, total):
-        if not args.quiet:
-            sys.stdout.write(f"\r[{stage:8s}] {100 * min(1.0, done / max(total, 1)):5.1f} %  "
-                             f"{time.perf_counter() - t0:7.1f} s")
-            sys.stdout.flush()
-
-    spec = job.spec if args.preset is None else replace(job.spec, rotation_preset=args.preset, mu_r=None)
-    results = run_series(spec, job.series, progress=progress) if args.series else {spec.label: run_triaxial(
-        spec, progress=progress)}
-    if not args.quiet:
-        print()
-    for name, r in results.items():
-        stem = out / f"{job.name}_{name}".replace("=", "")
-        r.to_csv(f"{stem}.csv")
-        r.to_hdf5(f"{stem}.h5")
-        r.plot(f"{stem}.png")
-        print("vcc triaxial: " + r.summary())
-    if len(results) > 1:
-        plot_series(results, out / f"{job.name}_series.png")
-        print(series_table(results))
-    print(f"vcc triaxial: wrote {out}/{job.name}_* ({time.perf_counter() - t0:.1f} s)")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

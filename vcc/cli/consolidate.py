@@ -1,0 +1,42 @@
+"""``vcc consolidate JOB``: generate a job's specimen and consolidate it (vcc.chamber.prepare)."""
+from __future__ import annotations
+
+import argparse
+
+from domain import make_domain
+
+from vcc.chamber.prepare import run_consolidation
+from vcc.cli.common import chamber_job_or_error
+from vcc.io.progress import ProgressBar
+
+
+
+def build_parser() -> argparse.ArgumentParser:
+    k = argparse.ArgumentParser(prog="vcc consolidate", description="Generate the specimen of a job (radius "
+                                "expansion, then isotropic compression to the target porosity) and consolidate it "
+                                "to sigma_v / sigma_h under its boundary condition. Writes OUT/<name>_consolidated.h5 "
+                                "(checkpoint) and OUT/<name>_consolidation.json.")
+    k.add_argument("job", nargs="?", metavar="JOB", help="job file or name in jobs/ (default: small chamber)")
+    k.add_argument("--out", default="out", help="output folder (default out)")
+    k.add_argument("--quiet", action="store_true", help="no progress line")
+    return k
+
+
+def main(argv=None) -> int:
+    """Generate a job's specimen and consolidate it; print the consolidated state."""
+    args = build_parser().parse_args(argv)
+    job = chamber_job_or_error(args.job, "consolidate")
+    if job is None:
+        return 2
+    domain = make_domain(None)
+    lead = domain.rank == 0
+    bar = ProgressBar(enabled=lead and not args.quiet)
+    sim, res, rep, report = run_consolidation(job, args.out, domain=domain, verbose=lead, progress=bar)
+    bar.close()
+    if lead:
+        for line in res.log:
+            print("vcc: " + line)
+        print(rep.summary())
+        print(f"vcc: {sim.n_global} grains on {sim.domain.size} rank(s), {report['seconds']:.1f} s; checkpoint "
+              f"{report['checkpoint']}; state checksum {report['checksum']}")
+    return 0 if rep.converged else 1

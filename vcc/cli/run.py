@@ -1,0 +1,67 @@
+"""``vcc run [JOB]``: a chamber job end to end (vcc.chamber.run); ``vcc run demo``: pour and settle spheres."""
+from __future__ import annotations
+
+import argparse
+
+from domain import make_domain
+
+from vcc.chamber.run import run_job
+from vcc.cli.common import chamber_job_or_error, positive_int
+from vcc.io.progress import ProgressBar
+from vcc.tools import demo
+
+JOBS = ("demo",)     # built-in jobs that are not chamber job files
+
+
+def build_parser() -> argparse.ArgumentParser:
+    r = argparse.ArgumentParser(prog="vcc run", description="Run a chamber job: generate the specimen, consolidate "
+                                "it, push the cone, write OUT/<name>_results.h5, checkpoints, PNG pictures and VTK "
+                                "files. Without JOB: the embedded small chamber (~15 min on 2 cores). JOB 'demo': "
+                                "pour and settle ~2,000 spheres.")
+    r.add_argument("job", nargs="?", metavar="JOB", help="job file or name in jobs/ (default: embedded small chamber)")
+    r.add_argument("--particles", type=positive_int, default=2000, help="demo only: number of spheres")
+    r.add_argument("--out", default="out", help="output folder (default ./out)")
+    r.add_argument("--quiet", action="store_true", help="no progress bar")
+    r.add_argument("--no-pictures", action="store_true", help="results file only (no PNG/VTK)")
+    return r
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.job in JOBS:
+        demo.main(particles=args.particles, out=args.out)
+        return 0
+    job = chamber_job_or_error(args.job, "run")
+    if job is None:
+        return 2
+    domain = make_domain(None)
+    lead = domain.rank == 0
+    bar = ProgressBar(enabled=lead and not args.quiet)
+    summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures)
+    bar.close()
+    if lead:
+        print_summary(summary)
+    return 0 if not summary.get("interrupted") and not summary.get("penetration", {}).get("interrupted") else 1
+
+
+def print_summary(s: dict) -> None:
+    if s.get("interrupted"):
+        print(f"vcc run: interrupted during {s['stage']}; checkpoint {s['checkpoint']}")
+        return
+    c = s["consolidation"]
+    print(f"vcc run: {s['job']}: {s['particles']} grains on {s['ranks']} rank(s); consolidated "
+          f"{'(converged)' if c['converged'] else '(NOT converged)'} to porosity {c['porosity']:.4f}, "
+          f"Dr {100 * c['relative_density']:.1f} %")
+    st, corr, p = s["steady"], s["correlation"], s["penetration"]
+    if "qc" in st:
+        print(f"vcc run: steady qc = {st['qc'] / 1e6:.3f} +- {st['qc_sem'] / 1e6:.3f} MPa, fs = {st['fs'] / 1e3:.1f} kPa, "
+              f"Rf = {st['friction_ratio']:.2f} % over depth {st['depth_from']:.3f}-{st['depth_to']:.3f} m "
+              f"({st['tip_contacts']:.1f} grains on the tip); inertial number {p['inertial_number']:.2g}")
+    else:
+        print(f"vcc run: no steady state: {st.get('error')}")
+    print(f"vcc run: Ticino chamber correlation at this stress and density: qc = "
+          f"{corr['qc_chamber_expected'] / 1e6:.2f} MPa ({corr['note']})")
+    print(f"vcc run: {p['steps']} penetration steps; total {s['seconds']['total']:.0f} s; state checksum {s['checksum']}")
+    for path in [s.get("results")] + list(s.get("pictures", [])):
+        if path:
+            print(f"wrote {path}")
