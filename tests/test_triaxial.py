@@ -18,8 +18,9 @@ import pytest
 
 from vcc.element.triaxial import (SERIES, TriaxialJobError, TriaxialResult, TriaxialSpec, accumulate_rotation, box_strains,
                           build_simulation, compose_rotation, homogeneous_gradient, inertial_number, job_from_dict,
-                          load_job, local_deviatoric_strain, main, prepare, principal_stresses, rotation_angle,
+                          load_job, local_deviatoric_strain, prepare, principal_stresses, rotation_angle,
                           run_series, run_triaxial, series_table, strain_rate_for, wall_stresses)
+from vcc.cli.triaxial import main
 
 P0 = 1e5
 TINY = TriaxialSpec(n_particles=200, inertial_number=1e-3, axial_strain_max=0.01, n_records=10, hold_steps=500)
