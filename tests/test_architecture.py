@@ -9,7 +9,7 @@ from pathlib import Path
 ROOT = Path(__file__).resolve().parents[1]
 # vcc's rooms from the bottom up; a module may import from its own room and from the levels below it, never
 # from a sibling on its own level (the chamber and the element test share what they share through lab/)
-LEVELS = (("units", "schema"), ("engine",), ("io",), ("analysis",), ("lab",), ("chamber", "element"),
+LEVELS = (("units",), ("schema",), ("engine",), ("io",), ("analysis",), ("lab",), ("chamber", "element"),
           ("diagnose",), ("tools",), ("cli",))
 LAYERS = tuple(room for level in LEVELS for room in level)
 RANK = {room: i for i, level in enumerate(LEVELS) for room in level}

@@ -378,6 +378,50 @@ def test_schema_lists_every_key():
             assert k in txt
 
 
+
+def test_jobs_readme_schema_tables_are_generated_from_the_schema():
+    from vcc.tools import docs
+
+    written = docs.read_tables((JOBS / "README.md").read_text(encoding="utf-8"))
+    for name, table in docs.tables().items():
+        assert written[name] is not None, f"jobs/README.md has no schema:{name} markers"
+        assert written[name] == table, (f"jobs/README.md's {name} schema table differs from the schema: run "
+                                        "`python -m vcc.tools.docs`")
+
+
+# keys that no code reads yet, each with the issue that makes it read (the test fails once one is read: then
+# take it off this list)
+KNOWN_UNREAD = {
+    "run.checkpoint_every": "issue #12: periodic checkpoints during the run",
+}
+
+
+def _code_reading(key_names):
+    """{name: files} where vcc's code reads each name: an attribute ``.name`` or a string ``'name'`` (getattr
+    loops), outside the line that declares it (``name: type = ...``) and outside comments."""
+    import re
+
+    src = {p: p.read_text(encoding="utf-8") for p in (REPO / "vcc").rglob("*.py")}
+    found = {}
+    for name in key_names:
+        pat = re.compile(rf"\.{name}\b|[\"']{name}[\"']")
+        decl = re.compile(rf"^\s*{name}\s*:")
+        found[name] = sorted({str(p.relative_to(REPO)) for p, text in src.items() for line in text.splitlines()
+                              if not decl.match(line) and pat.search(line.split("#", 1)[0])})
+    return found
+
+
+def test_every_schema_key_is_read_by_some_code():
+    from vcc.schema import section_keys
+
+    keys = {f"{sec}.{name}": name for sec, cls in C.SECTIONS.items() for name in section_keys(cls)}
+    readers = _code_reading(set(keys.values()))
+    unread = sorted(k for k, name in keys.items() if not readers[name])
+    assert sorted(set(unread) - set(KNOWN_UNREAD)) == [], f"job keys that no code reads: {unread}"
+    assert sorted(set(KNOWN_UNREAD) - set(unread)) == [], ("now read by code: take these off KNOWN_UNREAD: "
+                                                           f"{sorted(set(KNOWN_UNREAD) - set(unread))}")
+
+
 # ----------------------------------------------------------------------------------------------- vcc check
 def vcc(*args):
     return subprocess.run([sys.executable, "-m", "vcc.cli.main", *map(str, args)], env=ENV, capture_output=True,

@@ -35,12 +35,9 @@ tip, ...) goes to ``Job.report.warnings``.
 """
 from __future__ import annotations
 
-import difflib
 import math
-import re
-import json
 import tomllib
-from dataclasses import MISSING, dataclass, field, fields, replace
+from dataclasses import MISSING, dataclass, field, replace
 from pathlib import Path
 
 __all__ = [
@@ -89,153 +86,9 @@ STRESS_WARN = 5.0e6
 MIN_TIP_GRAINS = 10.0   # design rule of the VCC: >= ~10 grain contacts on the cone tip (REFERENCE.md §2)
 
 
-from vcc.units import DIMENSIONS, JobError, _a, _bad, format_quantity, parse_quantity  # noqa: F401 (re-exported)
-
-
-# =========================================================================================================
-# field kinds
-# =========================================================================================================
-# A field's metadata: kind ('length', ..., 'number', 'int', 'str', 'list:length', 'list:number'),
-# bounds (gt, ge, lt, le), choices, doc.
-def _f(kind: str, default=MISSING, *, doc: str = "", gt=None, ge=None, lt=None, le=None, choices=None):
-    md = {"kind": kind, "doc": doc, "gt": gt, "ge": ge, "lt": lt, "le": le, "choices": choices}
-    if isinstance(default, list):
-        default = tuple(default)
-    return field(default=default, metadata=md)
-
-
-def _unit_hint(kind: str) -> str:
-    if kind in DIMENSIONS:
-        return f" [{DIMENSIONS[kind][1]}]"
-    return ""
-
-
-def _check_number(key: str, value, md, kind: str, shown=None) -> float:
-    """Bounds check of an SI float (``shown``: what to print as the value)."""
-    v = value
-    s = shown if shown is not None else value
-    u = _unit_hint(kind)
-    if not math.isfinite(v):
-        raise _bad(key, s, "must be finite")
-    if md["gt"] is not None and not v > md["gt"]:
-        raise _bad(key, s, f"must be > {md['gt']:g}{u}")
-    if md["ge"] is not None and not v >= md["ge"]:
-        raise _bad(key, s, f"must be >= {md['ge']:g}{u}")
-    if md["lt"] is not None and not v < md["lt"]:
-        raise _bad(key, s, f"must be < {md['lt']:g}{u}")
-    if md["le"] is not None and not v <= md["le"]:
-        raise _bad(key, s, f"must be <= {md['le']:g}{u}")
-    return float(v)
-
-
-def _coerce_si(key: str, value, md):
-    """Check a value already in SI (what a dataclass holds) against its field kind; return it normalised."""
-    kind = md["kind"]
-    if value is None:
-        return None
-    if kind.startswith("list:"):
-        sub = kind[5:]
-        if isinstance(value, (str, bytes)) or not hasattr(value, "__iter__"):
-            raise _bad(key, value, f"expected a list of {'numbers' if sub == 'number' else sub + 's'}")
-        out = tuple(_coerce_si(f"{key}[{i}]", v, dict(md, kind=sub)) for i, v in enumerate(value))
-        if not out:
-            raise _bad(key, list(value), "must not be empty")
-        return out
-    if kind == "str":
-        if not isinstance(value, str):
-            raise _bad(key, value, f"expected a string, got {type(value).__name__}")
-        if md["choices"] is not None and value not in md["choices"]:
-            raise _bad(key, value, f"allowed values are {', '.join(map(repr, md['choices']))}")
-        return value
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise _bad(key, value, f"expected an integer, got {type(value).__name__}")
-        _check_number(key, value, md, kind)
-        return int(value)
-    # 'number' or a dimension: an SI float
-    if isinstance(value, bool) or not isinstance(value, (int, float)):
-        what = "a number" if kind == "number" else f"{_a(kind)} in SI{_unit_hint(kind)} as a number"
-        raise _bad(key, value, f"expected {what}, got {type(value).__name__}")
-    return _check_number(key, float(value), md, kind)
-
-
-def _from_toml(key: str, value, md):
-    """A TOML value -> the SI value the dataclass holds (units parsed); JobError naming ``key``."""
-    kind = md["kind"]
-    if kind.startswith("list:"):
-        sub = kind[5:]
-        if not isinstance(value, list):
-            ex = "[25, 50, 90]" if sub == "number" else f"['{DIMENSIONS[sub][2]}', ...]"
-            raise _bad(key, value, f"expected a list such as {ex}")
-        return tuple(_from_toml(f"{key}[{i}]", v, dict(md, kind=sub)) for i, v in enumerate(value))
-    if kind in DIMENSIONS:
-        x = parse_quantity(value, kind, key)
-        return _check_number(key, x, md, kind, shown=value)
-    if kind == "number":
-        if isinstance(value, bool) or not isinstance(value, (int, float)):
-            extra = " (dimensionless: a bare number, no unit, no quotes)" if isinstance(value, str) else ""
-            raise _bad(key, value, f"expected a number, got {_toml_type(value)}{extra}")
-        return value
-    if kind == "int":
-        if isinstance(value, bool) or not isinstance(value, int):
-            raise _bad(key, value, f"expected an integer, got {_toml_type(value)}")
-        return value
-    if kind == "str":
-        if not isinstance(value, str):
-            raise _bad(key, value, f"expected a string, got {_toml_type(value)}")
-        return value
-    raise AssertionError(kind)
-
-
-def _toml_type(value) -> str:
-    return {bool: "a boolean", int: "an integer", float: "a float", str: "a string", list: "a list",
-            dict: "a table"}.get(type(value), type(value).__name__)
-
-
-def _to_toml(value, md):
-    kind = md["kind"]
-    if value is None:
-        return None
-    if kind.startswith("list:"):
-        return [_to_toml(v, dict(md, kind=kind[5:])) for v in value]
-    if kind in DIMENSIONS:
-        return format_quantity(value, kind)
-    return value
-
-
-class _Section:
-    """Shared checks: every field against its metadata, with the key 'section.field'."""
-
-    SECTION = ""
-
-    def _check_fields(self) -> None:
-        for f in fields(self):
-            if "kind" not in f.metadata:
-                continue
-            key = f"{self.SECTION}.{f.name}"
-            value = getattr(self, f.name)
-            object.__setattr__(self, f.name, _coerce_si(key, value, f.metadata))
-
-    def __post_init__(self):
-        self._check_fields()
-        self._check()
-
-    def _check(self) -> None:
-        pass
-
-    def key(self, name: str) -> str:
-        return f"{self.SECTION}.{name}"
-
-    def to_dict(self) -> dict:
-        """TOML-ready dict: dimensional values as SI strings with units, None values left out."""
-        out = {}
-        for f in fields(self):
-            if "kind" not in f.metadata:
-                continue
-            v = _to_toml(getattr(self, f.name), f.metadata)
-            if v is not None:
-                out[f.name] = v
-        return out
+from vcc.schema import Section as _Section, as_written, dumps_toml, missing_key, read_table, schema_rows, \
+    section_keys, unknown_key, setting as _f, toml_type  # noqa: F401 (_f, _Section: the short names the sections below use)
+from vcc.units import DIMENSIONS, JobError, _bad, format_quantity, parse_quantity  # noqa: F401 (re-exported)
 
 
 # =========================================================================================================
@@ -536,29 +389,7 @@ SECTIONS: dict[str, type] = {
 _TOP_LEVEL = ("name", "description") + tuple(SECTIONS)
 
 
-def _pretty(value, kind: str):
-    """A default as a person would write it: '360 deg', '4e+08 Pa', [25.0, 50.0, 90.0]."""
-    if value is None or kind not in DIMENSIONS:
-        return list(value) if isinstance(value, tuple) else value
-    if kind == "angle":
-        return f"{math.degrees(value):.6g} deg"
-    return f"{value:g} {DIMENSIONS[kind][1]}"
-
-
-def _schema():
-    out = {}
-    for sec, cls in SECTIONS.items():
-        rows = {}
-        for f in fields(cls):
-            if "kind" not in f.metadata:
-                continue
-            default = "required" if f.default is MISSING else _pretty(f.default, f.metadata["kind"])
-            rows[f.name] = {"kind": f.metadata["kind"], "default": default, "doc": f.metadata["doc"]}
-        out[sec] = rows
-    return out
-
-
-SCHEMA: dict[str, dict[str, dict]] = _schema()
+SCHEMA: dict[str, dict[str, dict]] = schema_rows(SECTIONS)
 
 
 def schema_text() -> str:
@@ -747,19 +578,6 @@ class Job:
 # =========================================================================================================
 # loading
 # =========================================================================================================
-def _allowed(sec: str | None) -> str:
-    if sec is None:
-        return "allowed top-level keys are " + ", ".join(_TOP_LEVEL)
-    return f"allowed keys in [{sec}] are " + ", ".join(SCHEMA[sec])
-
-
-def _unknown(key: str, name: str, sec: str | None) -> JobError:
-    choices = list(_TOP_LEVEL) if sec is None else list(SCHEMA[sec])
-    close = difflib.get_close_matches(name, choices, n=1)
-    hint = f" (did you mean '{close[0]}'?)" if close else ""
-    return JobError(key, f"unknown key '{key}'{hint}; {_allowed(sec)}")
-
-
 def _resolve_path(p: str, base: Path | None) -> str:
     path = Path(p).expanduser()
     if not path.is_absolute() and base is not None:
@@ -779,31 +597,19 @@ def job_from_dict(data: dict, base_dir=None) -> Job:
                        "`vcc triaxial JOB` (vcc.element.triaxial.load_job), not as a chamber job")
     for k in data:
         if k not in _TOP_LEVEL:
-            raise _unknown(k, k, None)
+            raise unknown_key(k, k, _TOP_LEVEL, "top-level keys")
     kwargs = {}
     for k in ("name", "description"):
         if k in data:
             if not isinstance(data[k], str):
-                raise _bad(k, data[k], f"expected a string, got {_toml_type(data[k])}")
+                raise _bad(k, data[k], f"expected a string, got {toml_type(data[k])}")
             kwargs[k] = data[k]
     for sec, cls in SECTIONS.items():
-        table = data.get(sec, {})
-        if not isinstance(table, dict):
-            raise _bad(sec, table, f"expected a table [{sec}], got {_toml_type(table)}")
-        specs = {f.name: f for f in fields(cls) if "kind" in f.metadata}
-        values = {}
-        for k, v in table.items():
-            key = f"{sec}.{k}"
-            if k not in specs:
-                raise _unknown(key, k, sec)
-            values[k] = _from_toml(key, v, specs[k].metadata)
+        specs = section_keys(cls)
+        values = read_table(sec, data.get(sec, {}), {k: f.metadata for k, f in specs.items()})
         for k, f in specs.items():
             if f.default is MISSING and k not in values:
-                where = "" if sec in data else f" (there is no [{sec}] table)"
-                kind = f.metadata["kind"]
-                ex = f" such as '{DIMENSIONS[kind][2]}'" if kind in DIMENSIONS else ""
-                raise JobError(f"{sec}.{k}", f"key '{sec}.{k}' is missing{where}: {f.metadata['doc']}; give "
-                               f"{_a(kind) if kind in DIMENSIONS else 'a ' + kind}{ex}")
+                raise missing_key(sec, k, f.metadata, sec in data)
         if sec == "sand" and "gsd" in values and values["gsd"] != GSD_BUILTIN:
             values["gsd"] = _resolve_path(values["gsd"], base)
         if sec == "shape" and values.get("sphericity") is not None \
@@ -812,34 +618,11 @@ def job_from_dict(data: dict, base_dir=None) -> Job:
         try:
             kwargs[sec] = cls(**values)
         except JobError as exc:
-            raise _as_written(exc, data) from None
+            raise as_written(exc, data) from None
     try:
         return Job(**kwargs)
     except JobError as exc:
-        raise _as_written(exc, data) from None
-
-
-_INDEXED = re.compile(r"^(\w+)\.(\w+)(?:\[(\d+)\])?$")
-
-
-def _as_written(exc: JobError, data: dict) -> JobError:
-    """The same error, showing the value as the job file wrote it ('25 cm', not the SI '0.25 m')."""
-    m = _INDEXED.match(exc.key or "")
-    msg = str(exc)
-    head = f"key '{exc.key}' = "
-    if not m or not msg.startswith(head) or ": " not in msg[len(head):]:
-        return exc
-    sec, name, idx = m.groups()
-    try:
-        raw = data[sec][name]
-        if idx is not None:
-            raw = raw[int(idx)]
-    except (KeyError, IndexError, TypeError):
-        return exc
-    rest = msg[len(head):]
-    # the shown value ends at the first ': ' after it (values never contain ': ')
-    reason = rest[rest.index(": ") + 2:]
-    return JobError(exc.key, f"{head}{raw!r}: {reason}")
+        raise as_written(exc, data) from None
 
 
 def loads_job(text: str, base_dir=None, source: str = "<string>") -> Job:
@@ -925,23 +708,9 @@ density_scale = 100.0
 """
 
 
-def _toml_value(v) -> str:
-    if isinstance(v, bool):
-        return "true" if v else "false"
-    if isinstance(v, str):
-        return json.dumps(v)
-    if isinstance(v, (list, tuple)):
-        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
-    return repr(float(v)) if isinstance(v, float) else str(v)
-
-
 def dumps_job(job: Job) -> str:
     """The job as TOML text (SI values with units); loads_job(dumps_job(job)) == job."""
-    d = job.to_dict()
-    lines = [f"name = {_toml_value(d['name'])}", f"description = {_toml_value(d['description'])}"]
-    for sec in SECTIONS:
-        lines += ["", f"[{sec}]"] + [f"{k} = {_toml_value(v)}" for k, v in d[sec].items()]
-    return "\n".join(lines) + "\n"
+    return dumps_toml(job.to_dict())
 
 
 def embedded_small_job() -> Job:
