@@ -39,8 +39,6 @@ REFERENCE §3): it is *synthetic-from-correlation*, not a measured profile, and 
 """
 from __future__ import annotations
 
-import csv
-import io
 import math
 import re
 from dataclasses import dataclass, field
@@ -48,7 +46,8 @@ from pathlib import Path
 
 import numpy as np
 
-from vcc.units import JobError, parse_quantity
+from vcc.io import csvmeta
+from vcc.io.csvmeta import CSVMetaError, MetaEntry, unit_factor
 
 __all__ = [
     "MeasuredDataError",
@@ -78,40 +77,9 @@ TICINO_REFERENCE_FILES = {
 }
 
 
-class MeasuredDataError(ValueError):
-    """A measured-data file that cannot be read; ``path``, ``line`` and ``column`` (1-based) say where."""
-
-    def __init__(self, path, line: int | None, column: int | None, message: str):
-        where = f"{path}"
-        if line is not None:
-            where += f": line {line}"
-        if column is not None:
-            where += f", column {column}"
-        super().__init__(f"{where}: {message}")
-        self.path = str(path)
-        self.line = line
-        self.column = column
-
-
-# --------------------------------------------------------------------------------------------- units
-_DIMLESS = {"": 1.0, "-": 1.0, "1": 1.0, "%": 0.01, "fraction": 1.0}
-
-
-def _unit_factor(unit: str, kind: str) -> float:
-    """SI factor of ``unit`` for a quantity of ``kind`` ('number' or a vcc.chamber.job dimension); ValueError."""
-    u = unit.strip()
-    if kind == "number":
-        if u in _DIMLESS:
-            return _DIMLESS[u]
-        raise ValueError(f"unit [{u}] for a dimensionless quantity: allowed [-], [1], [%] or none")
-    if not u:
-        raise ValueError(f"missing unit for {'an' if kind[0] in 'aeiou' else 'a'} {kind}, e.g. [kPa]")
-    try:
-        return parse_quantity(f"1 {u}", kind, "unit")
-    except JobError as exc:
-        msg = str(exc)
-        msg = msg.split(": ", 1)[1] if ": " in msg else msg
-        raise ValueError(f"unit [{u}]: {msg}") from None
+# a bad measured-data file: ``path``, ``line`` and ``column`` (1-based) say where (vcc.io.csvmeta's error)
+MeasuredDataError = CSVMetaError
+_unit_factor = unit_factor
 
 
 # --------------------------------------------------------------------------------------------- schema
@@ -131,9 +99,6 @@ _COLS_TX = {"eps_a": ("eps_a", "number"), "axial_strain": ("eps_a", "number"), "
             "eps_v_sd": ("eps_v_sd", "number")}
 _REQUIRED_COLS = {"cpt": ("depth", "qc"), "triaxial": ("eps_a", "q", "eps_v")}
 
-_META_LINE = re.compile(r"^#\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
-_VALUE_UNIT = re.compile(r"^(.*?)\s*\[([^\]]*)\]\s*$")
-_HEADER_CELL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[([^\]]*)\])?\s*$")
 
 
 # --------------------------------------------------------------------------------------------- data classes
@@ -303,9 +268,7 @@ class MeasuredTriaxial:
 
 # --------------------------------------------------------------------------------------------- reading
 def _parse_meta_value(path, lineno, col, key, text, kind):
-    m = _VALUE_UNIT.match(text)
-    value, unit = (m.group(1), m.group(2)) if m else (text, None)
-    value = value.strip()
+    value, unit = MetaEntry(text, lineno, col).value_unit
     if kind == "str":
         return text.strip()
     if kind == "bool":
@@ -334,41 +297,18 @@ def _parse_meta_value(path, lineno, col, key, text, kind):
     return x * f
 
 
-def _parse_text(text: str, path) -> tuple[dict, list, list, int]:
-    """(metadata raw {key: (value_text, line, col)}, header cells, rows [(line, cells)], header line)."""
+def _parse_text(text: str, path) -> tuple[dict, tuple, tuple, int]:
+    """(metadata {key: (value_text, line, col)} with aliases resolved, header columns, rows [(line, cells)],
+    header line)."""
+    t = csvmeta.parse(text, path, strict_meta=True, strict_header=True)
     meta: dict = {}
-    header = None
-    header_line = 0
-    rows = []
-    for lineno, raw in enumerate(text.splitlines(), start=1):
-        line = raw.strip()
-        if not line:
-            continue
-        if line.startswith("#"):
-            if header is not None:
-                continue    # comments after the header are allowed, metadata is not
-            if "=" not in line:
-                continue
-            m = _META_LINE.match(line)
-            if not m:
-                col = raw.index("#") + 1
-                raise MeasuredDataError(path, lineno, col, f"cannot read metadata {line!r}: expected "
-                                        "'# key = value [unit]' with a key made of letters, digits and '_'")
-            key = m.group(1).lower()
-            key = _META_ALIASES.get(key, key)
-            if key in meta:
-                raise MeasuredDataError(path, lineno, raw.index(m.group(1)) + 1,
-                                        f"metadata {key!r} given twice (first on line {meta[key][1]})")
-            meta[key] = (m.group(2), lineno, raw.index(m.group(2)) + 1 if m.group(2) else len(raw) + 1)
-            continue
-        cells = next(csv.reader(io.StringIO(raw)))
-        if header is None:
-            header, header_line = cells, lineno
-        else:
-            rows.append((lineno, cells))
-    if header is None:
-        raise MeasuredDataError(path, None, None, "no header line (column names such as 'depth [m],qc [MPa]')")
-    return meta, header, rows, header_line
+    for raw_key, e in t.meta.items():
+        key = _META_ALIASES.get(raw_key.lower(), raw_key.lower())
+        if key in meta:
+            raise MeasuredDataError(path, e.line, e.key_column, f"metadata {key!r} given twice "
+                                    f"(first on line {meta[key][1]})")
+        meta[key] = (e.text, e.line, e.column)
+    return meta, t.header, t.rows, t.header_line
 
 
 def _meta_type(path, meta) -> str:
@@ -398,12 +338,8 @@ def _read_table(path, text: str, expect: str | None = None):
             extra[key] = value   # kept, not interpreted (operator, date, ...)
     colspec = _COLS_CPT if kind == "cpt" else _COLS_TX
     names, factors = [], []
-    for j, cell in enumerate(header):
-        m = _HEADER_CELL.match(cell)
-        if not m:
-            raise MeasuredDataError(path, header_line, j + 1, f"cannot read column name {cell!r}: expected "
-                                    "'name [unit]'")
-        name, unit = m.group(1).lower(), m.group(2)
+    for j, col in enumerate(header):
+        name, unit = col.name, col.unit
         if name not in colspec:
             raise MeasuredDataError(path, header_line, j + 1, f"unknown column {name!r} for a {kind} file; "
                                     f"allowed: {', '.join(sorted(colspec))}")
@@ -436,13 +372,7 @@ def _read_table(path, text: str, expect: str | None = None):
                     continue
                 raise MeasuredDataError(path, lineno, j + 1, f"column {n!r} is empty (only "
                                         f"{', '.join(sorted(optional & set(names)))} may be left empty)")
-            try:
-                v = float(t)
-            except ValueError:
-                raise MeasuredDataError(path, lineno, j + 1, f"column {n!r}: cannot read {t!r} as a "
-                                        "number") from None
-            if not math.isfinite(v):
-                raise MeasuredDataError(path, lineno, j + 1, f"column {n!r}: value {t!r} is not finite")
+            v = csvmeta.number(t, path, lineno, j + 1, n)
             data[n].append(v * factors[j])
     if not rows:
         raise MeasuredDataError(path, header_line, None, "no data rows below the header")
@@ -522,23 +452,19 @@ def _loads(text: str, path="<string>", expect: str | None = None):
 def read_measured(path) -> MeasuredCPT | MeasuredTriaxial:
     """Read a measured-data CSV (CPT or triaxial, by its ``type`` metadata); MeasuredDataError if bad."""
     p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8-sig")
-    except UnicodeDecodeError as exc:
-        raise MeasuredDataError(p, None, None, f"not UTF-8 text: {exc}") from None
-    return _loads(text, p)
+    return _loads(csvmeta.read_text(p), p)
 
 
 def read_cpt(path) -> MeasuredCPT:
     """Read a CPT file (``type = cpt``)."""
     p = Path(path)
-    return _loads(p.read_text(encoding="utf-8-sig"), p, expect="cpt")
+    return _loads(csvmeta.read_text(p), p, expect="cpt")
 
 
 def read_triaxial(path) -> MeasuredTriaxial:
     """Read a triaxial file (``type = triaxial``)."""
     p = Path(path)
-    return _loads(p.read_text(encoding="utf-8-sig"), p, expect="triaxial")
+    return _loads(csvmeta.read_text(p), p, expect="triaxial")
 
 
 def loads_measured(text: str, source: str = "<string>"):

@@ -37,7 +37,6 @@ volume ``d**3`` is ``rho_s`` on average; the set of sampled values, hence the ma
 """
 from __future__ import annotations
 
-import csv
 import math
 import os
 from dataclasses import dataclass, field
@@ -45,6 +44,8 @@ from types import MappingProxyType
 from typing import Mapping
 
 import numpy as np
+
+from vcc.io import csvmeta
 
 __all__ = [
     "RollingFrictionLaw",
@@ -255,39 +256,30 @@ class _SamplerMixin:
 # empirical sphericity (measured grains)
 # ---------------------------------------------------------------------------------------------------------
 def _read_column(path, column: str, owner: str) -> tuple[np.ndarray, np.ndarray]:
-    """Values of ``column`` and their 1-based file line numbers."""
+    """Values of ``column`` and their 1-based file line numbers (the file read by vcc.io.csvmeta)."""
     path = os.fspath(path)
-    values, lines = [], []
-    col = None
-    with open(path, newline="", encoding="utf-8") as fh:
-        reader = csv.reader(fh)
-        for row in reader:
-            line = reader.line_num
-            cells = [c.strip() for c in row]
-            if not cells or all(c == "" for c in cells) or cells[0].startswith("#"):
-                continue
-            if col is None:
-                names = [c.lower() for c in cells]
-                if column.lower() not in names:
-                    raise ValueError(f"{owner}: {path} line {line}: header {cells!r} has no column "
-                                     f"{column!r} (allowed: a header line naming a {column!r} column)")
-                col = names.index(column.lower())
-                continue
-            if col >= len(cells) or cells[col] == "":
-                raise ValueError(f"{owner}: {path} line {line}: column {column!r} is missing "
-                                 f"(row {row!r})")
-            try:
-                v = float(cells[col])
-            except ValueError:
-                raise ValueError(f"{owner}: {path} line {line}: {column} = {cells[col]!r} is not a number")\
-                    from None
-            if not math.isfinite(v):
-                raise ValueError(f"{owner}: {path} line {line}: {column} = {cells[col]!r} must be finite")
-            values.append(v)
-            lines.append(line)
+    try:
+        t = csvmeta.read(path, strict_meta=False)
+    except csvmeta.CSVMetaError as exc:
+        if exc.line is None:    # no header line
+            raise ValueError(f"{owner}: {path}: empty file (allowed: a header line with a {column!r} column, "
+                             f"then one row per grain)") from None
+        raise ValueError(f"{owner}: {exc}") from None
+    col = t.index(column)
     if col is None:
-        raise ValueError(f"{owner}: {path}: empty file (allowed: a header line with a {column!r} column, "
-                         f"then one row per grain)")
+        raise ValueError(f"{owner}: {path} line {t.header_line}: header {[c.text for c in t.header]!r} has no "
+                         f"column {column!r} (allowed: a header line naming a {column!r} column)")
+    values, lines = [], []
+    for line, cells in t.rows:
+        if all(c == "" for c in cells):
+            continue
+        if col >= len(cells) or cells[col] == "":
+            raise ValueError(f"{owner}: {path} line {line}: column {column!r} is missing (row {cells!r})")
+        try:
+            values.append(csvmeta.number(cells[col], path, line, col + 1, column))
+        except csvmeta.CSVMetaError as exc:
+            raise ValueError(f"{owner}: {exc}") from None
+        lines.append(line)
     if not values:
         raise ValueError(f"{owner}: {path}: no data rows after the header (need at least one grain)")
     return np.asarray(values, dtype=float), np.asarray(lines, dtype=int)

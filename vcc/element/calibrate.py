@@ -18,13 +18,14 @@ search per parameter in the order given, each with its share of the runs (coordi
 
 Measured curve CSV (``read_measured``): UTF-8, comma separated; lines starting with ``#`` are comments or
 ``# key = value [unit]`` metadata (kept in ``MeasuredCurve.meta``); the first other line is the header, one
-row per record. Columns (case-insensitive; an optional unit in brackets, e.g. ``q [kPa]``):
+row per record (vcc.io.csvmeta reads the format). Columns (case-insensitive; an optional unit in brackets, e.g.
+``q [kPa]``; strains in [-] or [%]):
 
     eps_a      axial strain [-], compression positive           (alias axial_strain)
-    q          deviator stress [Pa] (units Pa, kPa, MPa)
+    q          deviator stress [Pa] (any pressure unit: Pa, kPa, MPa, ...)
     p          mean stress [Pa]       -- or --  sigma3  lateral stress [Pa]   (p = sigma3 + q/3)
     eps_v      volumetric strain [-], compression positive (dilation < 0)   (alias volumetric_strain)
-    rotation   optional: mean rotation of the grains in the shear band [rad] (units rad, deg)
+    rotation   optional: mean rotation of the grains in the shear band [rad] (any angle unit: rad, deg)
                (alias rotation_band)
 
 so a ``TriaxialResult.to_csv`` file reads as a measurement. Every bad value is an error naming its line and
@@ -39,6 +40,8 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vcc.io import csvmeta
+from vcc.io.csvmeta import CSVMetaError
 from vcc.element.triaxial import TriaxialResult, TriaxialSpec, run_triaxial
 
 __all__ = ["MeasuredCurve", "read_measured", "misfit", "calibrate", "CalibrationResult", "CalibrationRun",
@@ -51,9 +54,10 @@ DEFAULT_BOUNDS = {
     "rolling_b": ((-15.0, -3.0), 0.1),
     "mu_r": ((0.02, 2.0), 0.005),
 }
-_UNITS = {"q": {"pa": 1.0, "kpa": 1e3, "mpa": 1e6}, "p": {"pa": 1.0, "kpa": 1e3, "mpa": 1e6},
-          "sigma3": {"pa": 1.0, "kpa": 1e3, "mpa": 1e6}, "rotation": {"rad": 1.0, "deg": math.pi / 180.0},
-          "eps_a": {"-": 1.0}, "eps_v": {"-": 1.0}}
+# column -> kind of its unit (vcc.io.csvmeta.unit_factor): strains dimensionless ([-] or [%]), stresses in any
+# pressure unit, the band rotation in any angle unit
+_KINDS = {"q": "pressure", "p": "pressure", "sigma3": "pressure", "rotation": "angle", "eps_a": "number",
+          "eps_v": "number"}
 _ALIASES = {"axial_strain": "eps_a", "volumetric_strain": "eps_v", "rotation_band": "rotation"}
 
 
@@ -102,86 +106,54 @@ class MeasuredCurve:
                    {"source": "vcc.element.triaxial", "label": r.label}, f"<TriaxialResult {r.label}>")
 
 
-def _split_unit(cell: str) -> tuple[str, str | None]:
-    c = cell.strip()
-    if c.endswith("]") and "[" in c:
-        name, unit = c[:-1].split("[", 1)
-        return name.strip().lower(), unit.strip().lower()
-    return c.lower(), None
-
-
 def read_measured(path) -> MeasuredCurve:
-    """Read a measured triaxial curve (CSV, see the module docstring); errors name line and column."""
+    """Read a measured triaxial curve (CSV, see the module docstring; vcc.io.csvmeta reads the format); errors
+    name line and column. Columns other than eps_a, q, p / sigma3, eps_v, rotation are ignored."""
     path = os.fspath(path)
-    meta, header, cols, rows = {}, None, None, []
-    with open(path, encoding="utf-8") as fh:
-        for lineno, line in enumerate(fh, 1):
-            s = line.strip()
-            if not s:
-                continue
-            if s.startswith("#"):
-                body = s[1:].strip()
-                if header is None and " = " in body:
-                    k, v = body.split(" = ", 1)
-                    meta[k.strip()] = v.strip()
-                continue
-            cells = [c.strip() for c in s.split(",")]
-            if header is None:
-                header, cols = cells, {}
-                for j, cell in enumerate(cells):
-                    name, unit = _split_unit(cell)
-                    name = _ALIASES.get(name, name)
-                    if name not in _UNITS:
-                        continue                       # other columns are ignored
-                    if name in cols:
-                        raise ValueError(f"{path} line {lineno}, column {j + 1}: {cell!r} repeats column {name!r}")
-                    scale = 1.0
-                    if unit is not None:
-                        if unit not in _UNITS[name]:
-                            raise ValueError(f"{path} line {lineno}, column {j + 1}: unit [{unit}] of {name!r} is "
-                                             f"not allowed: one of {sorted(_UNITS[name])}")
-                        scale = _UNITS[name][unit]
-                    cols[name] = (j, scale)
-                need = ["eps_a", "q", "eps_v"]
-                missing = [c for c in need if c not in cols]
-                if "p" not in cols and "sigma3" not in cols:
-                    missing.append("p or sigma3")
-                if missing:
-                    raise ValueError(f"{path} line {lineno}: header {header} lacks the column(s) {missing} "
-                                     "(needed: eps_a, q, p or sigma3, eps_v; optional rotation)")
-                continue
-            if len(cells) != len(header):
-                raise ValueError(f"{path} line {lineno}: {len(cells)} values, the header (line of "
-                                 f"{header[0]!r}...) has {len(header)} columns")
-            row = {}
-            for name, (j, scale) in cols.items():
-                try:
-                    v = float(cells[j])
-                except ValueError:
-                    raise ValueError(f"{path} line {lineno}, column {j + 1} ({header[j]}): {cells[j]!r} is not "
-                                     "a number") from None
-                if not math.isfinite(v):
-                    raise ValueError(f"{path} line {lineno}, column {j + 1} ({header[j]}): {cells[j]!r} must be "
-                                     "finite")
-                row[name] = v * scale
-            if "p" in row and row["p"] <= 0:
-                j = cols["p"][0]
-                raise ValueError(f"{path} line {lineno}, column {j + 1} ({header[j]}): p = {cells[j]} must be > 0")
-            if "p" not in row:
-                row["p"] = row["sigma3"] + row["q"] / 3.0
-                if row["p"] <= 0:
-                    j = cols["sigma3"][0]
-                    raise ValueError(f"{path} line {lineno}, column {j + 1} ({header[j]}): sigma3 + q/3 = "
-                                     f"{row['p']!r} must be > 0 (compression positive)")
-            if rows and row["eps_a"] < rows[-1][1]["eps_a"]:
-                j = cols["eps_a"][0]
-                raise ValueError(f"{path} line {lineno}, column {j + 1} ({header[j]}): eps_a = {cells[j]} is below "
-                                 f"the previous {rows[-1][1]['eps_a']!r}: one loading branch, compression positive")
-            rows.append((lineno, row))
-    if header is None:
-        raise ValueError(f"{path}: no header line (needed: eps_a, q, p or sigma3, eps_v; optional rotation)")
+    t = csvmeta.read(path, strict_meta=False)
+    meta = {k: e.text for k, e in t.meta.items()}
+    cols = {}
+    for c in t.header:
+        name = _ALIASES.get(c.name, c.name)
+        if name not in _KINDS:
+            continue                       # other columns are ignored
+        if name in cols:
+            raise CSVMetaError(path, t.header_line, c.column, f"{c.text!r} repeats column {name!r}")
+        try:
+            scale = csvmeta.unit_factor(c.unit, _KINDS[name]) if c.unit is not None else 1.0
+        except ValueError as exc:
+            raise CSVMetaError(path, t.header_line, c.column, f"{exc} (column {name!r})") from None
+        cols[name] = (c.column - 1, scale)
+    header = [c.text for c in t.header]
+    missing = [c for c in ("eps_a", "q", "eps_v") if c not in cols]
+    if "p" not in cols and "sigma3" not in cols:
+        missing.append("p or sigma3")
+    if missing:
+        raise CSVMetaError(path, t.header_line, None, f"header {header} lacks the column(s) {missing} (needed: "
+                           "eps_a, q, p or sigma3, eps_v; optional rotation)")
+    rows = []
+    for lineno, cells in t.rows:
+        if len(cells) != len(header):
+            raise CSVMetaError(path, lineno, None, f"{len(cells)} values, the header (line of {header[0]!r}...) "
+                               f"has {len(header)} columns")
+        row = {name: csvmeta.number(cells[j], path, lineno, j + 1, header[j]) * scale
+               for name, (j, scale) in cols.items()}
+        if "p" in row and row["p"] <= 0:
+            j = cols["p"][0]
+            raise CSVMetaError(path, lineno, j + 1, f"p = {cells[j]} must be > 0", header[j])
+        if "p" not in row:
+            row["p"] = row["sigma3"] + row["q"] / 3.0
+            if row["p"] <= 0:
+                j = cols["sigma3"][0]
+                raise CSVMetaError(path, lineno, j + 1, f"sigma3 + q/3 = {row['p']!r} must be > 0 (compression "
+                                   "positive)", header[j])
+        if rows and row["eps_a"] < rows[-1][1]["eps_a"]:
+            j = cols["eps_a"][0]
+            raise CSVMetaError(path, lineno, j + 1, f"eps_a = {cells[j]} is below the previous "
+                               f"{rows[-1][1]['eps_a']!r}: one loading branch, compression positive", header[j])
+        rows.append((lineno, row))
     if len(rows) < 3:
-        raise ValueError(f"{path}: {len(rows)} data rows; at least 3 are needed")
+        raise CSVMetaError(path, None, None, f"{len(rows)} data rows; at least 3 are needed")
 
     def col(name):
         return np.array([r[name] for _, r in rows])
