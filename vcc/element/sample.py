@@ -1,0 +1,284 @@
+"""The triaxial sample: grains on a lattice in a box of six plane walls, grown to size and compressed isotropically
+to p0 by six stress servos (:func:`prepare`, step 1 of :mod:`vcc.element.run`); and the box's strains and stresses."""
+from __future__ import annotations
+
+import math
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance
+from vcc.engine.particles import Particles
+from vcc.engine.simulation import RunSettings, Simulation
+from vcc.engine.walls import PlaneWall
+from vcc.lab.servo import StressServo
+from vcc.element.spec import TriaxialSpec
+
+__all__ = ["Prepared", "prepare", "box_strains", "wall_stresses", "principal_stresses", "mass_median_diameter",
+           "TrimmedServo", "WALL_NAMES"]
+
+WALL_NAMES = ("x-", "x+", "y-", "y+", "bottom", "top")
+
+
+# =========================================================================================================
+# the box: strains and stresses
+# =========================================================================================================
+def box_strains(lo0, hi0, lo, hi) -> tuple[float, float]:
+    """(eps_a, eps_v) [-] of a box (corners [m]) from (lo0, hi0) to (lo, hi); axis 2 is axial; compression > 0."""
+    l0 = np.asarray(hi0, float) - np.asarray(lo0, float)
+    l1 = np.asarray(hi, float) - np.asarray(lo, float)
+    return float(1.0 - l1[2] / l0[2]), float(1.0 - np.prod(l1) / np.prod(l0))
+
+
+def _box_corners(walls) -> tuple[np.ndarray, np.ndarray]:
+    w = {x.name: x for x in walls}
+    lo = np.array([w["x-"].point[0], w["y-"].point[1], w["bottom"].point[2]])
+    hi = np.array([w["x+"].point[0], w["y+"].point[1], w["top"].point[2]])
+    return lo, hi
+
+
+def wall_stresses(walls) -> dict:
+    """Normal stress on each box wall [Pa]: its contacts' normal force over its current face area."""
+    lo, hi = _box_corners(walls)
+    ln = hi - lo
+    area = {"x-": ln[1] * ln[2], "x+": ln[1] * ln[2], "y-": ln[0] * ln[2], "y+": ln[0] * ln[2],
+            "bottom": ln[0] * ln[1], "top": ln[0] * ln[1]}
+    return {w.name: (w.reading.normal_force / area[w.name] if w.reading is not None else 0.0) for w in walls}
+
+
+def principal_stresses(walls) -> tuple[float, float]:
+    """(sigma1, sigma3) [Pa]: mean of the plates, mean of the four lateral walls."""
+    s = wall_stresses(walls)
+    return 0.5 * (s["top"] + s["bottom"]), 0.25 * (s["x-"] + s["x+"] + s["y-"] + s["y+"])
+
+
+# =========================================================================================================
+# the sample
+# =========================================================================================================
+def _diameters(spec: TriaxialSpec, rng) -> np.ndarray:
+    if spec.gsd is None:
+        return rng.uniform(spec.d_min, spec.d_max, spec.n_particles)
+    from scaling import ticino_ts4
+    g = ticino_ts4()
+    if spec.gsd_scale != 1.0:
+        g = g.scaled(spec.gsd_scale)
+    return np.asarray(g.sample_diameters(n=spec.n_particles, rng=rng), float)
+
+
+def mass_median_diameter(d) -> float:
+    """d50 [m]: the diameter below which half of the solid volume lies."""
+    d = np.sort(np.asarray(d, float))
+    c = np.cumsum(d**3)
+    return float(np.interp(0.5 * c[-1], c, d))
+
+
+def _lattice(spec: TriaxialSpec, radii: np.ndarray, rng, phi: float = 0.5):
+    """Shrunk grains on a jittered cubic lattice filling a box of solid fraction <= phi at full size.
+
+    Returns positions [m], the shrink factor [-] and the box corners lo, hi [m] (lo = 0)."""
+    n = len(radii)
+    volume = float(np.sum(4.0 / 3.0 * math.pi * radii**3)) / phi
+    width = (volume / spec.aspect_ratio) ** (1.0 / 3.0)
+    a = (volume / n) ** (1.0 / 3.0)
+    nx, nz = int(math.ceil(width / a)), int(math.ceil(spec.aspect_ratio * width / a))
+    while nx * nx * nz < n:                        # rounding: one more layer
+        nz += 1
+    g = np.stack(np.meshgrid(np.arange(nx), np.arange(nx), np.arange(nz), indexing="ij"), -1).reshape(-1, 3)
+    sites = (g + 0.5) * a
+    x = sites[rng.choice(len(sites), size=n, replace=False)]
+    shrink = min(0.999, 0.45 * a / float(radii.max()))
+    room = 0.5 * a - shrink * radii                # each grain stays inside its own cell: no overlap
+    x = x + rng.uniform(-1.0, 1.0, x.shape) * (0.95 * room)[:, None]
+    return x, shrink, np.zeros(3), np.array([nx * a, nx * a, nz * a])
+
+
+def _box_walls(lo, hi, friction: float) -> list[PlaneWall]:
+    """The six walls in WALL_NAMES order, normals into the box."""
+    lo, hi = np.asarray(lo, float), np.asarray(hi, float)
+    c = 0.5 * (lo + hi)
+    spec = (("x-", 0, lo, 1.0), ("x+", 0, hi, -1.0), ("y-", 1, lo, 1.0), ("y+", 1, hi, -1.0),
+            ("bottom", 2, lo, 1.0), ("top", 2, hi, -1.0))
+    walls = []
+    for name, ax, corner, sign in spec:
+        point = c.copy()
+        point[ax] = corner[ax]
+        normal = np.zeros(3)
+        normal[ax] = sign
+        walls.append(PlaneWall(name=name, point=tuple(point), normal=tuple(normal), friction=friction))
+    return walls
+
+
+def _area_fn(walls, name: str):
+    """area_fn(wall): the current face area [m^2] of box wall ``name`` from the other walls' positions."""
+    w = {x.name: x for x in walls}
+    axes = {"x": (1, 2), "y": (0, 2), "bottom": (0, 1), "top": (0, 1)}[name.rstrip("+-")]
+    pairs = {0: ("x-", "x+"), 1: ("y-", "y+"), 2: ("bottom", "top")}
+
+    def area(_wall) -> float:
+        out = 1.0
+        for ax in axes:
+            a, b = pairs[ax]
+            out *= float(w[b].point[ax] - w[a].point[ax])
+        return out
+    return area
+
+
+class TrimmedServo:
+    """A StressServo whose own target is trimmed by integral action so that the measured stress holds
+    ``target`` [Pa] while the wall keeps moving.
+
+    The PFC P-law lags a wall that must follow a deforming sample (a dilating triaxial sample pushes the
+    lateral walls out: the stress sits above target by about v k dt / (alpha A target), vcc.lab.servo); the trim
+    target_inner <- target_inner + trim (target - sigma) per step, 0 < trim << alpha, removes that offset on
+    a time scale of 1/trim steps, far slower than the servo's own loop (stable). The inner target stays in
+    [0.5, 1.5] target.
+    """
+
+    def __init__(self, target: float, area_fn, *, gain_factor: float, max_speed: float, trim: float = 2e-3):
+        self.target_stress = float(target)
+        self.trim = float(trim)
+        self.inner = StressServo(target, area_fn=area_fn, gain_factor=gain_factor, max_speed=max_speed,
+                                 approach_speed=max_speed, tolerance=0.01)
+
+    def __call__(self, wall, reading, dt) -> float:
+        sigma = self.inner.measured_stress     # of the previous call: the trim is slow, a step late is fine
+        if self.trim > 0.0 and sigma is not None and reading is not None and reading.contacts > 0:
+            t = self.inner.target_stress + self.trim * (self.target_stress - sigma)
+            self.inner.target_stress = min(1.5 * self.target_stress, max(0.5 * self.target_stress, t))
+        return self.inner(wall, reading, dt)
+
+    @property
+    def measured_stress(self):
+        return self.inner.measured_stress
+
+    def error(self):
+        """(measured stress - target) / target [-] of the last call; None before the first."""
+        m = self.inner.measured_stress
+        return None if m is None else (m - self.target_stress) / self.target_stress
+
+
+def _attach_servos(walls, names, target: float, max_speed: float, gain: float, trim: float = 0.0) -> dict:
+    out = {}
+    for wall in walls:
+        if wall.name in names:
+            wall.controller = TrimmedServo(target, _area_fn(walls, wall.name), gain_factor=gain,
+                                           max_speed=max_speed, trim=trim)
+            wall.normal_speed = 0.0
+            out[wall.name] = wall.controller
+    return out
+
+
+def _contact(spec: TriaxialSpec, friction: float, rolling: bool) -> ContactModel:
+    return ContactModel(LinearSpring(E_mod=spec.E_mod, k_ratio=spec.k_ratio), friction=friction,
+                        rolling=RollingResistance(kr_factor=spec.kr_factor) if rolling else None)
+
+
+def _unbalanced(sim) -> float:
+    from vcc.lab.measure import unbalanced_ratio
+    return unbalanced_ratio(sim)
+
+
+@dataclass(frozen=True, eq=False)
+class Prepared:
+    """An isotropically compressed sample at p0 (arrays ordered by global id)."""
+
+    gid: np.ndarray            # [-]
+    x: np.ndarray              # positions [m]
+    v: np.ndarray              # [m/s]
+    w: np.ndarray              # [rad/s]
+    radius: np.ndarray         # [m]
+    lo: np.ndarray             # box corners [m]
+    hi: np.ndarray
+    keys: np.ndarray           # contact history: pair keys (gid_lo << 32) | gid_hi
+    ht: np.ndarray             # tangential spring of each pair [m]
+    dt: float                  # time step [s]
+    skin: float                # neighbour skin [m]
+    d50: float                 # mass-median diameter [m]
+    porosity: float            # of the box [-]
+    coordination: float        # grain-grain contacts per grain [-]
+    steps: int                 # preparation steps [-]
+    seconds: float             # wall-clock time of the preparation [s]
+    stresses: dict             # wall name -> stress [Pa] at the end
+
+
+_CACHE: dict = {}
+_CACHE_SIZE = 8
+
+
+def prepare(spec: TriaxialSpec, domain=None, progress=None, use_cache: bool = True) -> Prepared:
+    """Make the sample and compress it isotropically to p0 (module docstring, step 1); cached by
+    :meth:`TriaxialSpec.prep_key` (the shear parameters do not matter)."""
+    key = spec.prep_key()
+    if use_cache and (domain is None or domain.size == 1) and key in _CACHE:
+        return _CACHE[key]
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(spec.seed)
+    d = _diameters(spec, rng)
+    radii = 0.5 * d
+    d50 = mass_median_diameter(d)
+    x, shrink, lo, hi = _lattice(spec, radii, rng)
+    model = _contact(spec, spec.prep_friction, rolling=False)
+    m = 4.0 / 3.0 * math.pi * radii**3 * spec.density * spec.density_scale
+    r_min, r_max = float(radii.min()), float(radii.max())
+    i_min = float((0.4 * m * radii**2).min())
+    dt = spec.dt_safety * model.critical_time_step(float(m.min()), r_min, r_max, i_min,
+                                                   spec.density * spec.density_scale)
+    skin = 0.2 * r_min
+    settings = RunSettings(dt=dt, rotation="free", local_damping=spec.local_damping, skin=skin,
+                           density_scale=spec.density_scale)
+    walls = _box_walls(lo, hi, spec.wall_friction)
+    sim = Simulation(Particles(x=x, radius=radii * shrink, density=spec.density), model, settings, walls=walls,
+                     domain=domain, verbose=False, failure_path=None)
+    # radius expansion (as vcc.chamber.specimen.generate): fast while apart, by small steps once overlaps grow
+    from vcc.lab.measure import max_overlap_ratio
+    total, grown, stalled = 1.0 / shrink, 1.0, 0
+    while grown < total * (1.0 - 1e-12):
+        room = 0.005 - max_overlap_ratio(sim)
+        if room <= 0.0 and stalled < 20:
+            stalled += 1
+            sim.run(50)
+            continue
+        stalled = 0
+        g = min(1.0 + max(0.5 * room, 1e-3), 1.03, total / grown)
+        sim.scale_radii(g)
+        grown *= g
+        sim.run(50)
+    s = sim.state
+    n = s.n_local
+    sim.scale_radii(radii[s.gid[:n] - 1] / s.radius[:n])       # exact final radii
+    # isotropic compression by six servos with the preparation friction
+    max_speed = 1e-4 * d50 / dt                                # 1e-4 d50 per step [m/s]
+    servos = _attach_servos(walls, WALL_NAMES, spec.confining_stress, max_speed, spec.servo_gain)
+    steps, ok, check = 0, 0, 500
+    while ok < 3:
+        sim.run(check)
+        steps += check
+        errors = [c.error() for c in servos.values()]
+        on = all(e is not None and abs(e) <= spec.stress_tolerance for e in errors)
+        ok = ok + 1 if (on and _unbalanced(sim) <= spec.unbalanced_limit) else 0
+        if progress:
+            progress("prepare", steps, spec.max_prep_steps)
+        if steps >= spec.max_prep_steps:
+            err = {k: round(c.error(), 4) if c.error() is not None else None for k, c in servos.items()}
+            raise RuntimeError(f"triaxial sample: not at p0 = {spec.confining_stress} Pa after {steps} steps "
+                               f"(wall errors {err}, unbalanced ratio {_unbalanced(sim):.2e}); raise "
+                               "TriaxialSpec.max_prep_steps or stress_tolerance / unbalanced_limit")
+    lo, hi = _box_corners(walls)
+    solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
+    from vcc.engine.neighbor import pair_keys
+    keys = pair_keys(sim.pair_p, sim.pair_q, sim.n_pairs, s.gid)
+    touching = np.any(sim.ht[: sim.n_pairs] != 0.0, axis=1)
+    parts = sim.domain.allgather((keys[touching], sim.ht[: sim.n_pairs][touching]))
+    keys = np.concatenate([p[0] for p in parts])
+    ht = np.concatenate([p[1] for p in parts]) if len(keys) else np.zeros((0, 3))
+    keys, first = np.unique(keys, return_index=True)           # a pair held by two ranks once
+    prep = Prepared(gid=sim.ordered("gid"), x=sim.ordered("x"), v=sim.ordered("v"), w=sim.ordered("w"),
+                    radius=sim.ordered("radius"), lo=lo, hi=hi, keys=keys, ht=ht[first], dt=dt, skin=skin,
+                    d50=d50, porosity=1.0 - solid / float(np.prod(hi - lo)), coordination=sim.contacts_per_particle(),
+                    steps=steps, seconds=time.perf_counter() - t0, stresses=wall_stresses(walls))
+    if use_cache and (domain is None or domain.size == 1):
+        while len(_CACHE) >= _CACHE_SIZE:
+            _CACHE.pop(next(iter(_CACHE)))
+        _CACHE[key] = prep
+    return prep
