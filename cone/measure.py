@@ -94,10 +94,25 @@ def steady_state(depth, values, window: float, start_depth: float, end_depth: fl
                        samples=int(sel.sum()), drift=drift)
 
 
+def shear_inertial_number(shear_rate: float, grain_diameter: float, mean_stress: float, density: float) -> float:
+    """I = gamma_dot d / sqrt(p / rho) [-] (GDR MiDi 2004): shear_rate [1/s], grain_diameter [m], mean_stress [Pa],
+    density the (scaled) grain density [kg/m^3]; quasi-static below ~1e-3 (REFERENCE §1).
+
+    The one inertial-number formula of the code: the cone's (:func:`inertial_number`, rate v / d_c), the triaxial
+    element test's (the axial strain rate, vcc.element.run) and the chamber job's feasibility check call it."""
+    return shear_rate * grain_diameter / math.sqrt(mean_stress / density)
+
+
+def shear_rate_for(inertial: float, grain_diameter: float, mean_stress: float, density: float) -> float:
+    """The shear (strain) rate [1/s] giving inertial number ``inertial`` [-]: the inverse of
+    :func:`shear_inertial_number`."""
+    return inertial * math.sqrt(mean_stress / density) / grain_diameter
+
+
 def inertial_number(velocity: float, cone_diameter: float, grain_diameter: float, mean_stress: float,
                     density: float) -> float:
-    """I = (v / d_c) d / sqrt(p / rho) [-] with the shear rate of penetration ~ v / d_c (Jiang et al. 2006
-    style); quasi-static below ~1e-3 (REFERENCE §1). density: the (scaled) grain density [kg/m^3]."""
+    """I of the penetration [-]: :func:`shear_inertial_number` with the shear rate of penetration ~ v / d_c
+    (Jiang et al. 2006 style). density: the (scaled) grain density [kg/m^3]."""
     if not (mean_stress > 0 and density > 0 and cone_diameter > 0):
         raise ValueError("inertial_number: mean_stress, density and cone_diameter must be > 0")
-    return velocity / cone_diameter * grain_diameter / math.sqrt(mean_stress / density)
+    return shear_inertial_number(velocity / cone_diameter, grain_diameter, mean_stress, density)

@@ -16,10 +16,11 @@ import h5py
 import numpy as np
 import pytest
 
+from cone.measure import shear_inertial_number as inertial_number, shear_rate_for as strain_rate_for
 from vcc.element.triaxial import (SERIES, TriaxialJobError, TriaxialResult, TriaxialSpec, accumulate_rotation, box_strains,
-                          build_simulation, compose_rotation, homogeneous_gradient, inertial_number, job_from_dict,
+                          build_simulation, compose_rotation, homogeneous_gradient, job_from_dict,
                           load_job, local_deviatoric_strain, prepare, principal_stresses, rotation_angle,
-                          run_series, run_triaxial, series_table, strain_rate_for, wall_stresses)
+                          run_series, run_triaxial, series_table, wall_stresses)
 from vcc.cli.triaxial import main
 
 P0 = 1e5

@@ -45,6 +45,7 @@ from typing import Mapping
 
 import numpy as np
 
+from vcc.engine.simulation import ROTATION_MODES
 from vcc.io import csvmeta
 
 __all__ = [
@@ -578,7 +579,6 @@ def contact_mu_r(mu_r_i, mu_r_j):
 # ---------------------------------------------------------------------------------------------------------
 # rotation series of the VCC shape study
 # ---------------------------------------------------------------------------------------------------------
-ROTATION_MODES = ("free", "fixed", "resisted")
 
 
 @dataclass(frozen=True)
@@ -602,7 +602,7 @@ class RotationPreset:
         if not isinstance(self.name, str) or not self.name:
             raise _err(o, "name", self.name, "must be a non-empty string")
         if self.rotation_mode not in ROTATION_MODES:
-            raise _err(o, "rotation_mode", self.rotation_mode, f"allowed {ROTATION_MODES}")
+            raise _err(o, "rotation_mode", self.rotation_mode, f"allowed {tuple(ROTATION_MODES)}")
         c = self.mu_r_constant
         if c is not None:
             c = _finite_float(o, "mu_r_constant", c)

@@ -86,6 +86,8 @@ STRESS_WARN = 5.0e6
 MIN_TIP_GRAINS = 10.0   # design rule of the VCC: >= ~10 grain contacts on the cone tip (REFERENCE.md §2)
 
 
+from cone.measure import inertial_number
+from vcc.engine.simulation import ROTATION_MODES
 from vcc.schema import Section as _Section, as_written, dumps_toml, missing_key, read_table, schema_rows, \
     section_keys, unknown_key, setting as _f, toml_type  # noqa: F401 (_f, _Section: the short names the sections below use)
 from vcc.units import DIMENSIONS, JobError, _bad, format_quantity, parse_quantity  # noqa: F401 (re-exported)
@@ -223,7 +225,7 @@ class Shape(_Section):
     resistance, mu_r per particle from ``sphericity`` through mu_r = law_a psi^law_b, or one ``mu_r``)."""
 
     SECTION = "shape"
-    rotation: str = _f("str", "free", doc="'free', 'fixed' or 'resisted'", choices=("free", "fixed", "resisted"))
+    rotation: str = _f("str", "free", doc="'free', 'fixed' or 'resisted'", choices=tuple(ROTATION_MODES))
     sphericity: str | None = _f("str", None, doc="preset 'hostun', 'caicos', 'ottawa' or a CSV with a psi "
                                 "column (relative to the job file); 'resisted' only")
     mu_r: float | None = _f("number", None, doc="one rolling friction for every grain [-]; 'resisted' only",
@@ -520,8 +522,8 @@ class Job:
             if getattr(self.boundary, k) > STRESS_WARN:
                 warnings.append(f"boundary.{k} = {getattr(self.boundary, k):g} Pa: above {STRESS_WARN:g} Pa "
                                 "Ticino grains crush, which this model does not include")
-        rate = self.cone.velocity / self.cone.diameter
-        inertial = rate * d50_0 / math.sqrt(self.boundary.mean_stress / (self.sand.density * self.run.density_scale))
+        inertial = inertial_number(self.cone.velocity, self.cone.diameter, d50_0, self.boundary.mean_stress,
+                                   self.sand.density * self.run.density_scale)
         if inertial > 1e-1:
             warnings.append(f"inertial number near the cone ~{inertial:.2g} > 0.1 (collisional): cone.velocity "
                             "is far too fast for a quasi-static test")

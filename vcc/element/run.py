@@ -36,8 +36,8 @@ at each record the increment (small: a few hundred steps) is composed into the g
 DVC measures between two scans) and ``rotation_path`` the path length (>= rotation; grows with rattling). The
 increments are sums over steps, so they add up correctly over ranks whatever grain migrates.
 
-Lateral servos: the PFC P-law lags a wall that must follow a dilating sample; an integral trim of the servo
-target (``servo_trim``, :class:`TrimmedServo`) holds sigma3 at p0 while shearing.
+Lateral servos: the PFC P-law lags a wall that must follow a dilating sample; the lab servo's integral action
+(``servo_trim`` = :class:`vcc.lab.servo.StressServo` ``integral``, per step) holds sigma3 at p0 while shearing.
 
 Shear band: the local strain of each grain over the shearing stage is the best-fit (least squares) uniform
 displacement gradient L of the grains whose centres lay within ``strain_radius`` d50 of it at the start,
@@ -53,6 +53,7 @@ import time
 
 import numpy as np
 
+from cone.measure import shear_inertial_number, shear_rate_for
 from vcc.analysis.shape import MU_R_SINGLE_HIGH, MU_R_SINGLE_LOW, RollingFrictionLaw, expected_mu_r, rotation_preset
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
@@ -62,22 +63,12 @@ from vcc.element.sample import (WALL_NAMES, Prepared, _attach_servos, _box_corne
                                 prepare, principal_stresses)
 from vcc.element.spec import TriaxialSpec
 
-__all__ = ["build_simulation", "run_triaxial", "inertial_number", "strain_rate_for"]
+__all__ = ["build_simulation", "run_triaxial"]
 
 # the single-value series are the mean mu_r of these sphericity presets (vcc.analysis.shape): used when a, b differ
 # from the default law
 _SINGLE_SOURCE = {"single_low": ("caicos", MU_R_SINGLE_LOW), "single_high": ("hostun", MU_R_SINGLE_HIGH)}
 _DEFAULT_LAW = RollingFrictionLaw()
-
-
-def inertial_number(strain_rate: float, d: float, p: float, rho: float) -> float:
-    """I = eps_dot d / sqrt(p / rho) [-]; strain_rate [1/s], d [m], p [Pa], rho [kg/m^3]."""
-    return strain_rate * d / math.sqrt(p / rho)
-
-
-def strain_rate_for(inertial: float, d: float, p: float, rho: float) -> float:
-    """The strain rate [1/s] giving inertial number ``inertial`` [-] (inverse of :func:`inertial_number`)."""
-    return inertial * math.sqrt(p / rho) / d
 
 
 def _rolling_friction(spec: TriaxialSpec, n: int, diameters: np.ndarray):
@@ -145,10 +136,10 @@ def run_triaxial(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepa
     _attach_servos(walls, WALL_NAMES, p0, max_speed, spec.servo_gain)
     sim.run(spec.hold_steps)
     # drained compression: plates at constant speed, lateral servos at sigma3 = p0
-    servos = _attach_servos(walls, lateral, p0, max_speed, spec.servo_gain, trim=spec.servo_trim)
+    _attach_servos(walls, lateral, p0, max_speed, spec.servo_gain, integral=spec.servo_trim)
     lo0, hi0 = _box_corners(walls)
     h0 = float(hi0[2] - lo0[2])
-    rate = spec.strain_rate if spec.strain_rate is not None else strain_rate_for(spec.inertial_number, prep.d50,
+    rate = spec.strain_rate if spec.strain_rate is not None else shear_rate_for(spec.inertial_number, prep.d50,
                                                                                  p0, rho)
     v_plate = 0.5 * rate * h0
     for name in ("bottom", "top"):
@@ -181,7 +172,7 @@ def run_triaxial(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepa
         rec["q"].append(q)
         rec["p"].append(pm)
         rec["stress_ratio"].append(q / pm if pm > 0 else np.nan)
-        rec["inertial_number"].append(inertial_number(2.0 * v_plate / height, prep.d50, pm, rho) if pm > 0
+        rec["inertial_number"].append(shear_inertial_number(2.0 * v_plate / height, prep.d50, pm, rho) if pm > 0
                                       else np.nan)
         rec["coordination"].append(sim.contacts_per_particle())
         rec["porosity"].append(1.0 - solid / float(np.prod(hi - lo)))

@@ -16,7 +16,7 @@ from vcc.lab.servo import StressServo
 from vcc.element.spec import TriaxialSpec
 
 __all__ = ["Prepared", "prepare", "box_strains", "wall_stresses", "principal_stresses", "mass_median_diameter",
-           "TrimmedServo", "WALL_NAMES"]
+           "WALL_NAMES"]
 
 WALL_NAMES = ("x-", "x+", "y-", "y+", "bottom", "top")
 
@@ -124,46 +124,14 @@ def _area_fn(walls, name: str):
     return area
 
 
-class TrimmedServo:
-    """A StressServo whose own target is trimmed by integral action so that the measured stress holds
-    ``target`` [Pa] while the wall keeps moving.
-
-    The PFC P-law lags a wall that must follow a deforming sample (a dilating triaxial sample pushes the
-    lateral walls out: the stress sits above target by about v k dt / (alpha A target), vcc.lab.servo); the trim
-    target_inner <- target_inner + trim (target - sigma) per step, 0 < trim << alpha, removes that offset on
-    a time scale of 1/trim steps, far slower than the servo's own loop (stable). The inner target stays in
-    [0.5, 1.5] target.
-    """
-
-    def __init__(self, target: float, area_fn, *, gain_factor: float, max_speed: float, trim: float = 2e-3):
-        self.target_stress = float(target)
-        self.trim = float(trim)
-        self.inner = StressServo(target, area_fn=area_fn, gain_factor=gain_factor, max_speed=max_speed,
-                                 approach_speed=max_speed, tolerance=0.01)
-
-    def __call__(self, wall, reading, dt) -> float:
-        sigma = self.inner.measured_stress     # of the previous call: the trim is slow, a step late is fine
-        if self.trim > 0.0 and sigma is not None and reading is not None and reading.contacts > 0:
-            t = self.inner.target_stress + self.trim * (self.target_stress - sigma)
-            self.inner.target_stress = min(1.5 * self.target_stress, max(0.5 * self.target_stress, t))
-        return self.inner(wall, reading, dt)
-
-    @property
-    def measured_stress(self):
-        return self.inner.measured_stress
-
-    def error(self):
-        """(measured stress - target) / target [-] of the last call; None before the first."""
-        m = self.inner.measured_stress
-        return None if m is None else (m - self.target_stress) / self.target_stress
-
-
-def _attach_servos(walls, names, target: float, max_speed: float, gain: float, trim: float = 0.0) -> dict:
+def _attach_servos(walls, names, target: float, max_speed: float, gain: float, integral: float = 0.0) -> dict:
+    """A lab stress servo (PFC gain ``gain``, integral action ``integral`` per step) on each wall of ``names``."""
     out = {}
     for wall in walls:
         if wall.name in names:
-            wall.controller = TrimmedServo(target, _area_fn(walls, wall.name), gain_factor=gain,
-                                           max_speed=max_speed, trim=trim)
+            wall.controller = StressServo(target, area_fn=_area_fn(walls, wall.name), gain_factor=gain,
+                                          max_speed=max_speed, approach_speed=max_speed, tolerance=0.01,
+                                          integral=integral)
             wall.normal_speed = 0.0
             out[wall.name] = wall.controller
     return out

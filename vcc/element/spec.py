@@ -64,7 +64,8 @@ class TriaxialSpec:
     density_scale: float = 1.0         # masses and inertias times this [-]
     dt_safety: float = 0.2             # time step / critical time step [-]
     servo_gain: float = 0.5            # PFC servo alpha [-]
-    servo_trim: float = 2e-3           # integral trim of the lateral servos while shearing [1/step]
+    servo_trim: float = 2e-3           # integral action of the lateral servos while shearing [1/step]
+                                       # (vcc.lab.servo.StressServo integral)
     stress_tolerance: float = 0.005    # isotropic state: every wall within this of p0 [-]
     unbalanced_limit: float = 5.0e-3   # isotropic state: unbalanced-force ratio below this [-]
     max_prep_steps: int = 400_000      # give up making the sample after this many steps [-]
@@ -119,8 +120,8 @@ class TriaxialSpec:
             _fail("dt_safety", self.dt_safety, "in (0, 0.5]")
         if not (_is_number(self.servo_gain) and 0.0 < self.servo_gain < 1.0):
             _fail("servo_gain", self.servo_gain, "PFC's alpha in (0, 1)")
-        if not (_is_number(self.servo_trim) and 0.0 <= self.servo_trim <= 0.05):
-            _fail("servo_trim", self.servo_trim, "in [0, 0.05] per step (0: the plain PFC servo)")
+        if not (_is_number(self.servo_trim) and 0.0 <= self.servo_trim < 0.05):
+            _fail("servo_trim", self.servo_trim, "in [0, 0.05) per step (0: the plain PFC servo)")
         if not (_is_number(self.stress_tolerance) and 0.0 < self.stress_tolerance < 0.2):
             _fail("stress_tolerance", self.stress_tolerance, "a relative band in (0, 0.2)")
         if not (_is_number(self.unbalanced_limit) and 0.0 < self.unbalanced_limit < 1.0):

@@ -17,17 +17,17 @@ from vcc.analysis.shape import ROTATION_PRESETS
 from vcc.element.kinematics import (accumulate_rotation, compose_rotation, homogeneous_gradient,
                                     local_deviatoric_strain, rotation_angle)
 from vcc.element.result import TriaxialResult
-from vcc.element.run import build_simulation, inertial_number, run_triaxial, strain_rate_for
-from vcc.element.sample import (Prepared, TrimmedServo, box_strains, mass_median_diameter, prepare,
+from vcc.element.run import build_simulation, run_triaxial
+from vcc.element.sample import (Prepared, box_strains, mass_median_diameter, prepare,
                                 principal_stresses, wall_stresses)
 from vcc.element.series import plot_series, run_series, series_table
 from vcc.element.spec import SERIES, TriaxialSpec, _is_int, _is_number
 
 __all__ = ["TriaxialSpec", "TriaxialResult", "Prepared", "prepare", "build_simulation", "run_triaxial", "run_series",
            "series_table", "plot_series", "TriaxialJob", "TriaxialJobError", "load_job", "job_from_dict",
-           "inertial_number", "strain_rate_for", "box_strains", "wall_stresses", "principal_stresses",
+           "box_strains", "wall_stresses", "principal_stresses",
            "mass_median_diameter", "local_deviatoric_strain", "homogeneous_gradient", "accumulate_rotation",
-           "compose_rotation", "rotation_angle", "TrimmedServo", "SERIES"]
+           "compose_rotation", "rotation_angle", "SERIES"]
 
 
 # =========================================================================================================

@@ -21,7 +21,8 @@ from vcc.engine.particles import Particles
 from vcc.engine.state import ParticleState, sphere_mass_inertia
 from vcc.engine.walls import CylinderWall, PlaneWall, Wall, WallReading
 
-ROTATION_MODES = {"free": ROT_FREE, "resisted": ROT_RESISTED, "fixed": ROT_FIXED}
+# the rotation modes, the one table (vcc.analysis.shape and the chamber job check names against it)
+ROTATION_MODES = {"free": ROT_FREE, "fixed": ROT_FIXED, "resisted": ROT_RESISTED}
 PHASES = ("integrate", "halo", "neighbor", "pairs", "walls")
 
 
