@@ -8,6 +8,7 @@ import json
 import os
 from dataclasses import dataclass, fields
 
+import h5py
 import numpy as np
 
 from vcc.element.spec import TriaxialSpec
@@ -182,7 +183,6 @@ class TriaxialResult:
     def to_hdf5(self, path) -> str:
         """Records, per-grain fields and scalars in HDF5; each dataset has a ``unit`` attribute; /spec echoes
         the specification as attributes."""
-        import h5py
         path = os.fspath(path)
         with h5py.File(path, "w") as f:
             g = f.create_group("records")
@@ -213,6 +213,7 @@ class TriaxialResult:
 
     def plot(self, path_png) -> str:
         """q/p, eps_v and q against eps_a, and the rotations inside / outside the band (PNG, Agg)."""
+        # matplotlib only when a plot is asked for (an optional, heavy dependency)
         from matplotlib.backends.backend_agg import FigureCanvasAgg
         from matplotlib.figure import Figure
         fig = Figure(figsize=(11.0, 8.0), dpi=100)

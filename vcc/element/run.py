@@ -57,6 +57,7 @@ from cone.measure import shear_inertial_number, shear_rate_for
 from vcc.analysis.shape import MU_R_SINGLE_HIGH, MU_R_SINGLE_LOW, RollingFrictionLaw, expected_mu_r, rotation_preset
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
+from vcc.io.checkpoint import rebuild_with_history
 from vcc.element.kinematics import accumulate_rotation, compose_rotation, local_deviatoric_strain, rotation_angle
 from vcc.element.result import RECORD_COLUMNS, _HISTORY_NAMES, TriaxialResult
 from vcc.element.sample import (WALL_NAMES, Prepared, _attach_servos, _box_corners, _box_walls, _contact, box_strains,
@@ -95,7 +96,6 @@ def build_simulation(spec: TriaxialSpec, prep: Prepared, domain=None):
     """The shearing stage's simulation from a prepared sample: the contact model of ``spec`` (friction,
     rotation mode, per-grain mu_r), the six walls at the prepared positions, the contact history carried
     over. Returns (sim, walls, mu_r per grain by gid)."""
-    from vcc.io.checkpoint import rebuild_with_history
     mode = spec.rotation_mode
     n = len(prep.gid)
     psi, mu_r = _rolling_friction(spec, n, 2.0 * prep.radius)

@@ -8,10 +8,13 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scaling import ticino_ts4
 from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance
+from vcc.engine.neighbor import pair_keys
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.walls import PlaneWall
+from vcc.lab.measure import max_overlap_ratio, unbalanced_ratio
 from vcc.lab.servo import StressServo
 from vcc.element.spec import TriaxialSpec
 
@@ -59,7 +62,6 @@ def principal_stresses(walls) -> tuple[float, float]:
 def _diameters(spec: TriaxialSpec, rng) -> np.ndarray:
     if spec.gsd is None:
         return rng.uniform(spec.d_min, spec.d_max, spec.n_particles)
-    from scaling import ticino_ts4
     g = ticino_ts4()
     if spec.gsd_scale != 1.0:
         g = g.scaled(spec.gsd_scale)
@@ -142,11 +144,6 @@ def _contact(spec: TriaxialSpec, friction: float, rolling: bool) -> ContactModel
                         rolling=RollingResistance(kr_factor=spec.kr_factor) if rolling else None)
 
 
-def _unbalanced(sim) -> float:
-    from vcc.lab.measure import unbalanced_ratio
-    return unbalanced_ratio(sim)
-
-
 @dataclass(frozen=True, eq=False)
 class Prepared:
     """An isotropically compressed sample at p0 (arrays ordered by global id)."""
@@ -199,7 +196,6 @@ def prepare(spec: TriaxialSpec, domain=None, progress=None, use_cache: bool = Tr
     sim = Simulation(Particles(x=x, radius=radii * shrink, density=spec.density), model, settings, walls=walls,
                      domain=domain, verbose=False, failure_path=None)
     # radius expansion (as vcc.chamber.specimen.generate): fast while apart, by small steps once overlaps grow
-    from vcc.lab.measure import max_overlap_ratio
     total, grown, stalled = 1.0 / shrink, 1.0, 0
     while grown < total * (1.0 - 1e-12):
         room = 0.005 - max_overlap_ratio(sim)
@@ -224,17 +220,16 @@ def prepare(spec: TriaxialSpec, domain=None, progress=None, use_cache: bool = Tr
         steps += check
         errors = [c.error() for c in servos.values()]
         on = all(e is not None and abs(e) <= spec.stress_tolerance for e in errors)
-        ok = ok + 1 if (on and _unbalanced(sim) <= spec.unbalanced_limit) else 0
+        ok = ok + 1 if (on and unbalanced_ratio(sim) <= spec.unbalanced_limit) else 0
         if progress:
             progress("prepare", steps, spec.max_prep_steps)
         if steps >= spec.max_prep_steps:
             err = {k: round(c.error(), 4) if c.error() is not None else None for k, c in servos.items()}
             raise RuntimeError(f"triaxial sample: not at p0 = {spec.confining_stress} Pa after {steps} steps "
-                               f"(wall errors {err}, unbalanced ratio {_unbalanced(sim):.2e}); raise "
+                               f"(wall errors {err}, unbalanced ratio {unbalanced_ratio(sim):.2e}); raise "
                                "TriaxialSpec.max_prep_steps or stress_tolerance / unbalanced_limit")
     lo, hi = _box_corners(walls)
     solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
-    from vcc.engine.neighbor import pair_keys
     keys = pair_keys(sim.pair_p, sim.pair_q, sim.n_pairs, s.gid)
     touching = np.any(sim.ht[: sim.n_pairs] != 0.0, axis=1)
     parts = sim.domain.allgather((keys[touching], sim.ht[: sim.n_pairs][touching]))

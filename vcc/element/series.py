@@ -47,6 +47,7 @@ def series_table(results: dict) -> str:
 
 def plot_series(results: dict, path_png) -> str:
     """q/p, eps_v and the mean rotation in the band against eps_a for every case, and the peak q/p (PNG)."""
+    # matplotlib only when a plot is asked for (an optional, heavy dependency)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
     fig = Figure(figsize=(12.0, 8.0), dpi=100)
