@@ -18,8 +18,9 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 
+import vcc.diagnose as dg
 from vcc.cli import diagnose as diagnose_cli
-from vcc.diagnose import core as dg
+from vcc.diagnose.statistics import _tau
 from vcc.analysis import measured as ms
 
 
@@ -111,9 +112,9 @@ def test_roughness_recovers_white_noise_on_a_smooth_curve():
 
 def test_tau_white_is_one_and_offset_is_one_dof():
     rng = np.random.default_rng(1)
-    assert dg._tau(rng.normal(size=400)) < 1.5
+    assert _tau(rng.normal(size=400)) < 1.5
     n = 40
-    assert n / dg._tau(np.full(n, 0.3)) < 2.0          # a constant offset is ~one independent value
+    assert n / _tau(np.full(n, 0.3)) < 2.0          # a constant offset is ~one independent value
 
 
 def test_f_survival_matches_tabulated_quantiles():

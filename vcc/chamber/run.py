@@ -259,7 +259,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
 
 
 def simulate_cpt(job, out_dir: str | None = None, domain=None):
-    """A virtual CPT for vcc.diagnose.core: run ``job`` (no pictures, quiet) and return (depth [m], qc [Pa],
+    """A virtual CPT for vcc.diagnose: run ``job`` (no pictures, quiet) and return (depth [m], qc [Pa],
     fs [Pa]) of the penetration. Files go to ``out_dir`` (default: a temporary folder, removed after)."""
     import tempfile
 

@@ -8,7 +8,11 @@ from pathlib import Path
 
 from vcc.analysis.measured import read_measured
 from vcc.cli.common import error
-from vcc.diagnose.core import CANDIDATES, DiagnoseSettings, RunCache, diagnose, load_model, write_report
+from vcc.diagnose.candidates import CANDIDATES
+from vcc.diagnose.diagnosis import diagnose
+from vcc.diagnose.models import RunCache, load_model
+from vcc.diagnose.report import write_report
+from vcc.diagnose.settings import DiagnoseSettings
 
 
 

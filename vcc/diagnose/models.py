@@ -1,0 +1,455 @@
+"""The models diagnose varies and runs: the :class:`Model` protocol, :class:`TriaxialModel` (the element test),
+:class:`CPTModel` (a chamber job run by any :class:`CPTSimulator`), the :class:`RunCache` of their runs, and
+:func:`load_model` from a job file."""
+from __future__ import annotations
+
+import hashlib
+import json
+import math
+import time
+import tomllib
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Callable, Protocol, runtime_checkable
+
+import numpy as np
+
+from vcc.analysis.measured import MeasuredCPT, MeasuredTriaxial
+from vcc.analysis.shape import RollingFrictionLaw, expected_mu_r, rotation_preset
+from vcc.chamber.job import load_job as load_chamber_job
+from vcc.diagnose.candidates import Candidate
+from vcc.element.run import run_triaxial
+from vcc.element.sample import prepare
+from vcc.element.triaxial import JOB_KEYS, job_from_dict
+from vcc.units import DIMENSIONS
+
+__all__ = ["Model", "CPTSimulator", "Observed", "OBSERVABLES", "TriaxialModel", "CPTModel", "RunCache", "load_model"]
+
+
+@runtime_checkable
+class Model(Protocol):
+    """What :func:`vcc.diagnose.diagnosis.diagnose` needs of a model (TriaxialModel and CPTModel are two). Parameters
+    (``params``) are frozen job objects that the model varies with ``dataclasses.replace``; values are SI."""
+
+    kind: str            # 'triaxial' | 'cpt': the measured tests it takes (MeasuredTriaxial / MeasuredCPT)
+    x_name: str          # the comparison axis: 'axial strain' | 'depth'
+    x_unit: str          # its unit: '-' | 'm'
+    spec: object         # the baseline parameters (the job)
+    name: str
+
+    def params_for(self, test): ...                     # the baseline at a measured test's conditions
+    def x_max(self, params) -> float: ...               # the last x every run of params reaches
+    def seed_of(self, params) -> int: ...
+    def with_seed(self, params, seed: int): ...
+    def supports(self, cand: Candidate) -> bool: ...    # whether a candidate applies
+    def bounds(self, name: str) -> tuple[float, float] | None: ...   # model limits of a candidate's value
+    def get(self, params, name: str): ...               # a candidate's value in params
+    def set(self, params, name: str, value): ...        # params with it changed (ValueError: refused)
+    def parameter_note(self, name: str, value) -> str: ...
+    def key(self, params) -> str: ...                   # the run cache's key of params
+    def simulate(self, params) -> "Observed": ...
+    def save(self, obs: "Observed", path: Path) -> None: ...
+    def load(self, path: Path) -> "Observed | None": ...
+    def measured_curves(self, test): ...                # (x, curves, sds, scalars, scalar_sds) of a test
+    def job_dict(self, params, name: str, description: str) -> dict: ...   # params as a job file's tables
+
+
+@runtime_checkable
+class CPTSimulator(Protocol):
+    """A virtual CPT: ``simulate(job) -> (depth [m], qc [Pa], fs [Pa])`` (or an object with attributes
+    ``depth, qc, fs``) for a ``vcc.chamber.job.Job`` (chamber, boundary, cone, contact, shape, run.seed)."""
+
+    def __call__(self, job): ...
+
+
+@dataclass
+class Observed:
+    """A simulation reduced to observables: curves along ``x`` and scalars."""
+
+    x: np.ndarray                       # [-] axial strain or [m] depth
+    curves: dict                        # name -> values at x (SI)
+    scalars: dict = field(default_factory=dict)   # name -> float
+    raw: object = None                  # the simulator's result
+
+
+# observable: (label, unit, scale for plots, kind)
+OBSERVABLES = {
+    "stress_ratio": ("q/p", "-", 1.0),
+    "volumetric_strain": ("eps_v", "-", 1.0),
+    "mean_rotation_band": ("mean rotation in the shear band", "rad", 1.0),
+    "qc": ("qc", "MPa", 1e-6),
+    "fs": ("fs", "kPa", 1e-3),
+}
+
+
+class TriaxialModel:
+    """Drained triaxial compression by ``vcc.element.triaxial.run_triaxial`` (or ``run``: any callable spec -> result
+    with ``axial_strain, q, p, volumetric_strain`` arrays and ``mean_rotation_band``).
+
+    ``share_preparation`` (real simulator only): a run whose E_mod differs from the job's shears the sample
+    prepared with the job's E_mod, switching the stiffness at the model switch (as friction and rolling
+    resistance are switched, the seeds' protocol), with the time step scaled by sqrt(E_job / E_mod) so the
+    safety factor is unchanged. It saves a sample preparation per stiffness and keeps the sample the same, so
+    a sensitivity run measures the stiffness alone."""
+
+    kind = "triaxial"
+    x_name = "axial strain"
+    x_unit = "-"
+
+    def __init__(self, spec, run: Callable | None = None, name: str = "triaxial", share_preparation: bool = True):
+        self._prepare = None
+        if run is None:
+            run = run_triaxial
+            self._prepare = prepare
+        self.spec = spec
+        self.run = run
+        self.name = name
+        self.share_preparation = bool(share_preparation)
+        self.rate_field = "strain_rate" if getattr(spec, "strain_rate", None) is not None else "inertial_number"
+
+    # ---------------------------------------------------------------------------------------- parameters
+    def params_for(self, test: MeasuredTriaxial):
+        """The spec at the test's confining stress. It is sheared as far as the job says, unless the test ends
+        well before (then to the test's end, rounded up to 2 significant digits) or after (then to the test's
+        end): tests that end near the job's strain share their runs."""
+        e = float(test.axial_strain[-1])
+        kw = {"confining_stress": float(test.conditions.confining_stress)}
+        job_e = getattr(self.spec, "axial_strain_max", None)
+        if job_e is not None and not 0.8 * job_e <= e <= 1.01 * job_e:
+            k = 10.0 ** (math.floor(math.log10(e)) - 1)
+            kw["axial_strain_max"] = math.ceil(e / k - 1e-9) * k
+        return replace(self.spec, **{k: v for k, v in kw.items() if hasattr(self.spec, k)})
+
+    def x_max(self, params) -> float:
+        """The last axial strain every run of ``params`` reaches [-]."""
+        return float(params.axial_strain_max)
+
+    def seed_of(self, params) -> int:
+        return int(getattr(params, "seed", 0))
+
+    def with_seed(self, params, seed: int):
+        return replace(params, seed=int(seed))
+
+    def supports(self, cand: Candidate) -> bool:
+        if self.kind not in cand.kinds:
+            return False
+        return cand.name in ("rolling_resistance", "friction", "contact_stiffness", "loading_rate")
+
+    def get(self, params, name: str):
+        if name == "friction":
+            return float(params.friction)
+        if name == "contact_stiffness":
+            return float(params.E_mod)
+        if name == "loading_rate":
+            return float(getattr(params, self.rate_field))
+        if name == "rolling_resistance":
+            return self._mean_mu_r(params)
+        raise ValueError(f"candidate {name!r} is not a triaxial parameter")
+
+    @staticmethod
+    def _preset(params):
+        return rotation_preset(getattr(params, "rotation_preset", "free"))
+
+    def _mean_mu_r(self, params) -> float:
+        """The mean per-grain rolling friction [-] of a spec (0 for free rotation)."""
+        if getattr(params, "mu_r", None) is not None:
+            return float(params.mu_r)
+        pr = self._preset(params)
+        if pr.rotation_mode == "free":
+            return 0.0
+        if pr.rotation_mode == "fixed":
+            return math.inf
+        if pr.variable:
+            return float(expected_mu_r(pr.sphericity_source, RollingFrictionLaw(params.rolling_a,
+                                                                                params.rolling_b)))
+        return float(pr.mu_r_constant)
+
+    def bounds(self, name: str) -> tuple[float, float] | None:
+        """Model-specific limits of a candidate's value (TriaxialSpec refuses I > 0.1)."""
+        if name == "loading_rate" and self.rate_field == "inertial_number":
+            return 1.0e-6, 0.1
+        return None
+
+    def set(self, params, name: str, value):
+        if name == "friction":
+            return replace(params, friction=float(value))
+        if name == "contact_stiffness":
+            return replace(params, E_mod=float(value))
+        if name == "loading_rate":
+            return replace(params, **{self.rate_field: float(value)})
+        if name == "rolling_resistance":
+            value = float(value)
+            pr = self._preset(params)
+            if value <= 0.0:
+                return replace(params, rotation_preset="free", mu_r=None)
+            if getattr(params, "mu_r", None) is None and pr.variable:
+                # keep the sphericity distribution (the grains' shape), scale the law: mean mu_r = value
+                m0 = self._mean_mu_r(params)
+                return replace(params, rolling_a=float(params.rolling_a) * value / m0)
+            return replace(params, mu_r=value)
+        raise ValueError(f"candidate {name!r} is not a triaxial parameter")
+
+    def parameter_note(self, name: str, value) -> str:
+        if name == "rolling_resistance" and value > 0:
+            law = RollingFrictionLaw()
+            psi = (value / law.a) ** (1.0 / law.b)
+            return (f"mu_r = {value:.3g}: by mu_r = {law.a:g} psi^{law.b:g} the rolling friction of grains of "
+                    f"true sphericity psi = {psi:.3f}")
+        if name == "loading_rate":
+            return f"{self.rate_field} = {value:.3g}"
+        return ""
+
+    # ---------------------------------------------------------------------------------------- running
+    def key(self, params) -> str:
+        return repr(params)
+
+    def simulate(self, params) -> Observed:
+        e0 = getattr(self.spec, "E_mod", None)
+        if (self._prepare is not None and self.share_preparation and e0 is not None
+                and params.E_mod != e0):
+            prep = self._prepare(replace(params, E_mod=e0))
+            prep = replace(prep, dt=prep.dt * math.sqrt(e0 / params.E_mod))
+            r = self.run(params, prepared=prep)
+        else:
+            r = self.run(params)
+        e = np.asarray(r.axial_strain, dtype=float)
+        q = np.asarray(r.q, dtype=float)
+        p = np.asarray(r.p, dtype=float)
+        sr = np.asarray(getattr(r, "stress_ratio", None) if getattr(r, "stress_ratio", None) is not None
+                        else q / p, dtype=float)
+        ev = np.asarray(r.volumetric_strain, dtype=float)
+        scal = {}
+        rb = getattr(r, "mean_rotation_band", None)
+        if rb is not None and np.isfinite(rb):
+            scal["mean_rotation_band"] = float(rb)
+        return Observed(x=e, curves={"stress_ratio": sr, "volumetric_strain": ev, "q": q, "p": p},
+                        scalars=scal, raw=r)
+
+    def save(self, obs: Observed, path: Path) -> None:
+        if hasattr(obs.raw, "to_csv"):
+            obs.raw.to_csv(path.with_suffix(".csv"))
+        np.savez(path.with_suffix(".npz"), x=obs.x, **{f"c_{k}": v for k, v in obs.curves.items()},
+                 **{f"s_{k}": np.array(v) for k, v in obs.scalars.items()})
+
+    def load(self, path: Path) -> Observed | None:
+        return _load_npz(path)
+
+    def measured_curves(self, test: MeasuredTriaxial):
+        """(x, curves, sds, scalars, scalar_sds) of a measured test."""
+        sd_sr = None
+        if test.q_sd is not None:
+            sd_sr = test.q_sd / test.p
+        curves = {"stress_ratio": test.stress_ratio, "volumetric_strain": test.volumetric_strain}
+        sds = {"stress_ratio": sd_sr, "volumetric_strain": test.eps_v_sd}
+        scal, ssd = {}, {}
+        if test.mean_rotation_band is not None:
+            scal["mean_rotation_band"] = test.mean_rotation_band
+            ssd["mean_rotation_band"] = test.mean_rotation_band_sd
+        return test.axial_strain, curves, sds, scal, ssd
+
+    # ---------------------------------------------------------------------------------------- job file
+    def job_dict(self, params, name: str, description: str) -> dict:
+        """A ``vcc triaxial`` job (vcc.element.triaxial.JOB_KEYS sections) with the values of ``params``."""
+        out = {"name": name, "description": description}
+        for sec, keys in JOB_KEYS.items():
+            tab = {}
+            for key, (fname, kind) in keys.items():
+                if fname is None or not hasattr(params, fname):
+                    continue
+                v = getattr(params, fname)
+                if v is None:
+                    continue
+                if kind in DIMENSIONS:
+                    tab[key] = f"{float(v)!r} {DIMENSIONS[kind][1]}"
+                elif kind == "int":
+                    tab[key] = int(v)
+                elif kind.startswith("number"):
+                    tab[key] = float(v)
+                else:
+                    tab[key] = v
+            if tab:
+                out[sec] = tab
+        return out
+
+
+class CPTModel:
+    """A virtual CPT in the chamber: a ``vcc.chamber.job.Job`` run by a :class:`CPTSimulator`."""
+
+    kind = "cpt"
+    x_name = "depth"
+    x_unit = "m"
+
+    def __init__(self, job, simulator: CPTSimulator, name: str = "cpt"):
+        if not callable(simulator):
+            raise ValueError(f"CPTModel.simulator = {simulator!r}: must be a callable job -> (depth, qc, fs)")
+        self.spec = job
+        self.run = simulator
+        self.name = name
+
+    def params_for(self, test: MeasuredCPT):
+        c = test.conditions
+        b = replace(self.spec.boundary, sigma_v=float(c.sigma_v), sigma_h=float(c.sigma_h), bc=f"BC{c.bc}")
+        return replace(self.spec, boundary=b)
+
+    def seed_of(self, params) -> int:
+        return int(params.run.seed)
+
+    def with_seed(self, params, seed: int):
+        return replace(params, run=replace(params.run, seed=int(seed)))
+
+    def supports(self, cand: Candidate) -> bool:
+        return self.kind in cand.kinds
+
+    def bounds(self, name: str):
+        return None
+
+    def get(self, job, name: str):
+        if name == "friction":
+            return float(job.contact.friction)
+        if name == "contact_stiffness":
+            return float(job.contact.E_mod)
+        if name == "loading_rate":
+            return float(job.cone.velocity)
+        if name == "rolling_resistance":
+            s = job.shape
+            if s.rotation == "free":
+                return 0.0
+            if s.mu_r is not None:
+                return float(s.mu_r)
+            return float(expected_mu_r(s.source, s.law()))
+        if name == "lateral_boundary":
+            return int(job.boundary.bc[2:])
+        if name == "chamber_size":
+            return float(job.chamber.diameter)
+        raise ValueError(f"candidate {name!r} is not a CPT parameter")
+
+    def set(self, job, name: str, value):
+        if name == "friction":
+            return replace(job, contact=replace(job.contact, friction=float(value)))
+        if name == "contact_stiffness":
+            return replace(job, contact=replace(job.contact, E_mod=float(value)))
+        if name == "loading_rate":
+            return replace(job, cone=replace(job.cone, velocity=float(value)))
+        if name == "rolling_resistance":
+            if value <= 0:
+                return replace(job, shape=replace(job.shape, rotation="free", sphericity=None, mu_r=None))
+            s = job.shape
+            if s.rotation == "resisted" and s.sphericity is not None:
+                # keep the sphericity distribution, scale the law so the mean mu_r is ``value``
+                m0 = expected_mu_r(s.source, s.law())
+                return replace(job, shape=replace(s, law_a=s.law_a * float(value) / m0))
+            return replace(job, shape=replace(s, rotation="resisted", sphericity=None, mu_r=float(value)))
+        if name == "lateral_boundary":
+            return replace(job, boundary=replace(job.boundary, bc=f"BC{int(value)}"))
+        if name == "chamber_size":
+            f = float(value) / job.chamber.diameter
+            zones = replace(job.zones, outer_radii=tuple(r * f for r in job.zones.outer_radii))
+            return replace(job, chamber=replace(job.chamber, diameter=float(value)), zones=zones)
+        raise ValueError(f"candidate {name!r} is not a CPT parameter")
+
+    def parameter_note(self, name: str, value) -> str:
+        if name == "chamber_size":
+            return f"Rd = D / d_c = {value / self.spec.cone.diameter:.3g}"
+        if name == "lateral_boundary":
+            return f"BC{int(value)}"
+        return TriaxialModel.parameter_note(self, name, value) if name == "rolling_resistance" else ""
+
+    def x_max(self, job) -> float:
+        """The deepest tip position of the job [m]."""
+        return float(job.cone.depth)
+
+    def key(self, job) -> str:
+        return json.dumps(job.to_dict(), sort_keys=True, default=str)
+
+    def simulate(self, job) -> Observed:
+        out = self.run(job)
+        if isinstance(out, tuple):
+            depth, qc, fs = out
+        else:
+            depth, qc, fs = out.depth, out.qc, out.fs
+        depth = np.asarray(depth, dtype=float)
+        curves = {"qc": np.asarray(qc, dtype=float)}
+        if fs is not None:
+            curves["fs"] = np.asarray(fs, dtype=float)
+        return Observed(x=depth, curves=curves, raw=out)
+
+    def save(self, obs: Observed, path: Path) -> None:
+        np.savez(path.with_suffix(".npz"), x=obs.x, **{f"c_{k}": v for k, v in obs.curves.items()})
+
+    def load(self, path: Path) -> Observed | None:
+        return _load_npz(path)
+
+    def measured_curves(self, test: MeasuredCPT):
+        curves = {"qc": test.qc}
+        sds = {"qc": test.qc_sd}
+        if test.fs is not None:
+            curves["fs"] = test.fs
+            sds["fs"] = test.fs_sd
+        return test.depth, curves, sds, {}, {}
+
+    def job_dict(self, job, name: str, description: str) -> dict:
+        d = job.to_dict()
+        d["name"], d["description"] = name, description
+        return d
+
+
+def _load_npz(path: Path) -> Observed | None:
+    p = path.with_suffix(".npz")
+    if not p.is_file():
+        return None
+    with np.load(p) as z:
+        curves = {k[2:]: z[k] for k in z.files if k.startswith("c_")}
+        scal = {k[2:]: float(z[k]) for k in z.files if k.startswith("s_")}
+        return Observed(x=z["x"], curves=curves, scalars=scal)
+
+
+class RunCache:
+    """Simulations by parameters: in memory, and on disk under ``folder`` (read back in later calls: 'runs or
+    reads' the baseline). Counts the runs it made (``runs``) and their wall time (``seconds``)."""
+
+    def __init__(self, folder=None):
+        self.folder = Path(folder) if folder is not None else None
+        self.memory: dict[str, Observed] = {}
+        self.runs = 0
+        self.seconds = 0.0
+        self.log: list[tuple[str, float]] = []
+
+    def get(self, model, params, label: str = "") -> Observed:
+        key = f"{model.kind}:{model.key(params)}"
+        if key in self.memory:
+            return self.memory[key]
+        path = None
+        if self.folder is not None:
+            h = hashlib.sha1(key.encode()).hexdigest()[:16]
+            path = self.folder / f"{model.kind}_{h}"
+            obs = model.load(path)
+            if obs is not None:
+                self.memory[key] = obs
+                return obs
+        t0 = time.perf_counter()
+        obs = model.simulate(params)
+        dt = time.perf_counter() - t0
+        self.runs += 1
+        self.seconds += dt
+        self.log.append((label, dt))
+        if path is not None:
+            self.folder.mkdir(parents=True, exist_ok=True)
+            model.save(obs, path)
+            path.with_suffix(".key.txt").write_text(key + "\n", encoding="utf-8")
+        self.memory[key] = obs
+        return obs
+
+
+def load_model(job_path, cpt_simulator: CPTSimulator | None = None, run: Callable | None = None):
+    """TriaxialModel (a ``vcc triaxial`` job, vcc.element.triaxial.load_job) or CPTModel (a vcc.chamber.job chamber job with
+    [chamber], [boundary], [cone] + ``cpt_simulator``)."""
+    p = Path(job_path)
+    data = tomllib.loads(p.read_text(encoding="utf-8"))
+    if not any(k in data for k in ("chamber", "boundary", "cone")):
+        job = job_from_dict(data, source=str(p))
+        return TriaxialModel(job.spec, run=run, name=job.name)
+    job = load_chamber_job(p)
+    if cpt_simulator is None:
+        raise ValueError(f"{p}: a chamber (CPT) job needs a CPT simulator: pass --cpt-simulator MODULE:FUNCTION "
+                         "(a callable job -> (depth, qc, fs))")
+    return CPTModel(job, cpt_simulator, name=job.name)
