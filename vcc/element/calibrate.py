@@ -40,9 +40,11 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
+from vcc.element.result import TriaxialResult
+from vcc.element.run import run_triaxial
+from vcc.element.spec import TriaxialSpec
 from vcc.io import csvmeta
 from vcc.io.csvmeta import CSVMetaError
-from vcc.element.triaxial import TriaxialResult, TriaxialSpec, run_triaxial
 
 __all__ = ["MeasuredCurve", "read_measured", "misfit", "calibrate", "CalibrationResult", "CalibrationRun",
            "DEFAULT_BOUNDS"]
