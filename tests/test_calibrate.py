@@ -16,9 +16,12 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-import vcc.cli.calibrate as cal
+import vcc.element.calibrate as cal
+from vcc.cli import calibrate as calibrate_cli
 from vcc.element.calibrate import MeasuredCurve, calibrate, misfit, read_measured
-from vcc.element.triaxial import TriaxialResult, TriaxialSpec, run_triaxial
+from vcc.element.result import TriaxialResult
+from vcc.element.run import run_triaxial
+from vcc.element.spec import TriaxialSpec
 
 CAL_SPEC = TriaxialSpec(n_particles=600, inertial_number=1e-3, axial_strain_max=0.04, n_records=40,
                         rotation_preset="variable_high")
@@ -175,7 +178,7 @@ def test_calibrate_argument_errors(kw, text):
 def test_cli_bad_measured_file(tmp_path, capsys):
     f = tmp_path / "bad.csv"
     f.write_text("eps_a,q,p,eps_v\n0,0,1e5,0\n0.01,oops,1e5,0\n0.02,1,1e5,0\n")
-    assert cal.main([str(f), "--job", "jobs/triaxial_ticino.toml"]) == 2
+    assert calibrate_cli.main([str(f), "--job", "jobs/triaxial_ticino.toml"]) == 2
     assert "line 3, column 2" in capsys.readouterr().err
 
 
