@@ -9,6 +9,7 @@ local strain, the shear band), :mod:`vcc.element.result` (TriaxialResult, CSV/HD
 """
 from __future__ import annotations
 
+import difflib
 import tomllib
 from dataclasses import dataclass
 from pathlib import Path
@@ -22,6 +23,7 @@ from vcc.element.sample import (Prepared, box_strains, mass_median_diameter, pre
                                 principal_stresses, wall_stresses)
 from vcc.element.series import plot_series, run_series, series_table
 from vcc.element.spec import SERIES, TriaxialSpec, _is_int, _is_number
+from vcc.units import JobError, parse_quantity
 
 __all__ = ["TriaxialSpec", "TriaxialResult", "Prepared", "prepare", "build_simulation", "run_triaxial", "run_series",
            "series_table", "plot_series", "TriaxialJob", "TriaxialJobError", "load_job", "job_from_dict",
@@ -76,7 +78,6 @@ class TriaxialJob:
 
 
 def _job_value(key: str, value, kind: str):
-    from vcc.units import JobError, parse_quantity
     if kind == "int":
         if not _is_int(value):
             raise TriaxialJobError(key, f"key '{key}' = {value!r}: expected an integer")
@@ -101,7 +102,6 @@ def _job_value(key: str, value, kind: str):
 
 def job_from_dict(data: dict, source: str = "<dict>") -> TriaxialJob:
     """A TriaxialJob from parsed TOML; every error names its key."""
-    import difflib
     kw, series = {}, SERIES
     name, description = data.get("name", Path(source).stem), data.get("description", "")
     for key in data:
