@@ -189,7 +189,7 @@ def test_cli_bad_measured_file(tmp_path, capsys):
 def test_calibration_recovers_a_known_friction():
     # "Measured": the simulator at mu = 0.55 on the calibration sample, plus Gaussian noise (0.02 on q/p,
     # 5e-4 on eps_v), eps_a to 0.04. Calibrated from (0.35, 0.8) in at most 5 runs. Measured (this machine):
-    # runs at 0.35 / 0.8 / 0.6276 / 0.5688 / 0.5363 -> mu = 0.5363, misfit 0.018 (0.17 and 0.24 at the bounds).
+    # runs at 0.35 / 0.8 / 0.6292 / 0.5688 / 0.5351 -> mu = 0.5351, misfit 0.017 (0.17 and 0.24 at the bounds).
     true = run_triaxial(replace(CAL_SPEC, friction=MU_TRUE))
     rng = np.random.default_rng(5)
     n = len(true.axial_strain)

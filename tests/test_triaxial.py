@@ -302,8 +302,8 @@ RR = ("single_low", "single_high", "variable_low", "variable_high")
 
 @pytest.mark.slow
 def test_series_peak_stress_ratio_rises_with_rotational_resistance(series):
-    # Measured (seed 1): free 0.931 < rolling resistance 1.766 (variable_low) - 2.111 (single_high) < fixed
-    # 2.259 (seed 3: 1.019 < 1.882-2.222 < 2.420). Also, in each pair, the high mu_r series above the low one
+    # Measured (seed 1): free 0.929 < rolling resistance 1.775 (variable_low) - 2.105 (single_high) < fixed
+    # 2.258 (seed 3: 1.019 < 1.882-2.222 < 2.420). Also, in each pair, the high mu_r series above the low one
     # (single: 1.62 vs 0.387; variable: Hostun vs Caicos sphericity).
     pk = {k: r.peak_stress_ratio for k, r in series.items()}
     for k in RR:
@@ -314,7 +314,7 @@ def test_series_peak_stress_ratio_rises_with_rotational_resistance(series):
 
 @pytest.mark.slow
 def test_series_dilation_rises_with_rotational_resistance(series):
-    # Max dilation -eps_v: free 0.0106; the resisted cases 0.0327-0.0346 and fixed 0.0318 (seed 3: 0.0147;
+    # Max dilation -eps_v: free 0.0103; the resisted cases 0.0325-0.0343 and fixed 0.0319 (seed 3: 0.0147;
     # 0.047-0.053; 0.055). Between the resisted cases and fixed the difference is within sample noise (mu_r
     # = 0.39-1.62 already inhibits most rolling, and with every contact sliding a fixed-rotation packing
     # dissipates more per unit dilation): asserted only that fixed is not below 80 % of the largest resisted.
@@ -328,9 +328,9 @@ def test_series_dilation_rises_with_rotational_resistance(series):
 
 @pytest.mark.slow
 def test_series_rotation_in_the_band_falls(series):
-    # Mean net rotation of the band's grains (eps_q > 0.10; 8-18 % of the grains at eps_a = 0.05): free
-    # 30.7 deg > resisted 1.5 (single_high) - 6.6 deg (variable_low) > fixed = 0 (the engine zeroes w); low
-    # mu_r above high mu_r in each pair (single 6.3 vs 1.5 deg, variable 6.6 vs 2.7 deg).
+    # Mean net rotation of the band's grains (eps_q > 0.10; 8-17 % of the grains at eps_a = 0.05): free
+    # 33.2 deg > resisted 2.2 (single_high) - 7.2 deg (variable_low) > fixed = 0 (the engine zeroes w); low
+    # mu_r above high mu_r in each pair (single 6.1 vs 2.2 deg, variable 7.2 vs 2.4 deg).
     rot = {k: r.mean_rotation_band for k, r in series.items()}
     for k in RR:
         assert rot["free"] > 2.0 * rot[k] > 0.0, rot
@@ -343,7 +343,7 @@ def test_series_rotation_in_the_band_falls(series):
 
 @pytest.mark.slow
 def test_series_boundary_control_and_rate(series):
-    # sigma3 held at p0 within 1.5 % at every record (integral-trimmed servos); I starts at the target 1e-3
+    # sigma3 held at p0 within 1.5 % at every record (the lab servo's integral action); I starts at the target 1e-3
     # and stays below it (p grows while the plates' speed is constant) but above 1e-4 (quasi-static, not
     # stalled); the strains from the walls agree with the grains' best-fit homogeneous deformation F = I + L
     # of their centres (eps_a = -L_zz, eps_v = 1 - det F). Measured: eps_a 0.0505-0.051 vs 0.050; eps_v
