@@ -102,6 +102,19 @@ FAST = dg.DiagnoseSettings(grid_points=40, repeats=1, max_fit_runs=3)
 
 
 # ============================================================================================ statistics
+def test_both_models_satisfy_the_declared_model_protocol():
+    # diagnose() calls only what vcc.diagnose.Model declares; a model lacking part of it is not a Model
+    assert isinstance(_stand_in_model(), dg.Model)
+    assert isinstance(dg.CPTModel(_small_job(), cpt_double, name="small"), dg.Model)
+
+    class Partial:
+        kind, x_name, x_unit, spec, name = "triaxial", "axial strain", "-", None, "partial"
+
+        def params_for(self, test):
+            return None
+    assert not isinstance(Partial(), dg.Model)
+
+
 def test_roughness_recovers_white_noise_on_a_smooth_curve():
     x = np.linspace(0, 1, 400)
     rng = np.random.default_rng(0)
