@@ -21,6 +21,7 @@ import pytest
 import vcc.diagnose as dg
 from vcc.cli import diagnose as diagnose_cli
 from vcc.diagnose.statistics import _tau
+from vcc.schema import dumps_toml
 from vcc.analysis import measured as ms
 
 
@@ -320,7 +321,7 @@ def test_cli_diagnose_cpt(tmp_path):
     meas = _cpt_measured(truth, "bc3_like", 8)
     f = ms.write_measured(meas, tmp_path / "m.csv")
     jobfile = tmp_path / "job.toml"
-    jobfile.write_text(dg.toml_dumps(base.to_dict()))
+    jobfile.write_text(dumps_toml(base.to_dict()))
     rc = diagnose_cli.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o"), "--cpt-simulator",
                   "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary"])
     assert rc == 0

@@ -10,10 +10,10 @@ from vcc.diagnose.candidates import CANDIDATES, Candidate, candidate
 from vcc.diagnose.compare import Comparison, build_comparison
 from vcc.diagnose.diagnosis import Diagnosis, diagnose, precompute
 from vcc.diagnose.models import CPTModel, CPTSimulator, Model, Observed, RunCache, TriaxialModel, load_model
-from vcc.diagnose.report import toml_dumps, write_job, write_report
+from vcc.diagnose.report import write_job, write_report
 from vcc.diagnose.settings import DiagnoseSettings
 from vcc.diagnose.statistics import f_survival, roughness_sd
 
 __all__ = ["Candidate", "CANDIDATES", "candidate", "DiagnoseSettings", "Model", "CPTSimulator", "Observed",
            "TriaxialModel", "CPTModel", "RunCache", "Comparison", "build_comparison", "Diagnosis", "diagnose",
-           "precompute", "load_model", "write_job", "write_report", "toml_dumps", "f_survival", "roughness_sd"]
+           "precompute", "load_model", "write_job", "write_report", "f_survival", "roughness_sd"]

@@ -3,7 +3,6 @@ file (``extended_job.toml``)."""
 from __future__ import annotations
 
 import json
-import math
 from pathlib import Path
 
 import numpy as np
@@ -11,35 +10,9 @@ import numpy as np
 from vcc.diagnose.candidates import candidate
 from vcc.diagnose.diagnosis import Diagnosis
 from vcc.diagnose.models import OBSERVABLES
+from vcc.schema import dumps_toml
 
-__all__ = ["toml_dumps", "write_job", "write_report"]
-
-
-def toml_dumps(data: dict) -> str:
-    """A small TOML writer: top-level scalars, then one [table] per dict (strings, numbers, booleans, lists)."""
-    def val(v):
-        if isinstance(v, bool):
-            return "true" if v else "false"
-        if isinstance(v, int):
-            return str(v)
-        if isinstance(v, float):
-            if not math.isfinite(v):
-                raise ValueError(f"toml_dumps: {v!r} is not finite")
-            return repr(v)
-        if isinstance(v, str):
-            return json.dumps(v, ensure_ascii=False)
-        if isinstance(v, (list, tuple)):
-            return "[" + ", ".join(val(x) for x in v) + "]"
-        raise ValueError(f"toml_dumps: cannot write {type(v).__name__} {v!r}")
-    out = []
-    for k, v in data.items():
-        if not isinstance(v, dict) and v is not None:
-            out.append(f"{k} = {val(v)}")
-    for k, v in data.items():
-        if isinstance(v, dict):
-            out.append(f"\n[{k}]")
-            out += [f"{kk} = {val(vv)}" for kk, vv in v.items() if vv is not None]
-    return "\n".join(out) + "\n"
+__all__ = ["write_job", "write_report"]
 
 
 def write_job(diag: Diagnosis, model, path, name: str | None = None) -> Path | None:
@@ -50,10 +23,11 @@ def write_job(diag: Diagnosis, model, path, name: str | None = None) -> Path | N
     nm = name or f"{model.name}_extended"
     desc = (f"{model.name} extended by vcc diagnose: {f['candidate']} {f['parameter']} = {f['value']:.6g} "
             f"(was {f['baseline_value']:.6g}); confidence {diag.confidence:.2f}")
-    text = toml_dumps(model.job_dict(diag.extended_params, nm, desc))
+    text = dumps_toml(model.job_dict(diag.extended_params, nm, desc),
+                      header="written by vcc diagnose; run it with the model it came from")
     p = Path(path)
     p.parent.mkdir(parents=True, exist_ok=True)
-    p.write_text(f"# written by vcc diagnose; run it with the model it came from\n{text}", encoding="utf-8")
+    p.write_text(text, encoding="utf-8")
     return p
 
 
