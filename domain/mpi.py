@@ -15,13 +15,13 @@ from __future__ import annotations
 
 import math
 import time
-from itertools import product
-
 import numpy as np
 
 from .box import Box
 from .ghosts import copy_rows, pack_xvw, refresh_ghosts, unpack_xvw, wrap
-from .rcb import box_box_distance_sq, build_rcb, check_thickness, point_box_distance_sq
+from .plan import (ghost_sends, halo_requirement, largest_feasible_ranks, periodic_shifts, rank_rmax,
+                   thickness_violations)
+from .rcb import build_rcb, check_thickness
 
 # fields that travel with a migrating particle (wall history is appended separately)
 MIGRATE_FIELDS = ("gid", "x", "v", "w", "radius", "mass", "inertia", "mu_r", "psi", "zone", "x0", "rotation")
@@ -144,21 +144,38 @@ class MPIDomain:
 
         self.tree = build_rcb(x, weight, lo, hi, self.size, allreduce_sum, allreduce_minmax)
 
-    def check_thickness(self, interaction_range: float) -> None:
-        """Refuse a rank count whose subdomains are thinner than the interaction range [m]."""
+    def check_thickness(self, interaction_range) -> None:
+        """Refuse a rank count whose subdomains are thinner than their interaction range [m] (one value, or
+        one per rank)."""
         check_thickness(self.tree.lo, self.tree.hi, interaction_range)
 
     def setup(self, state, interaction_range: float) -> None:
-        """Decompose the (identical on every rank) initial particles by count and keep this rank's share."""
+        """Decompose the (identical on every rank) initial particles by count and keep this rank's share.
+
+        interaction_range = 2 r_max + skin [m] (the global one); what is checked is each subdomain's local
+        requirement (domain.plan.halo_requirement), and a refusal names the largest rank count that fits.
+        """
         n = state.n_local
         # every rank holds all particles: bisect a disjoint 1/P slice each, so the sums count each once
         mine = np.arange(self.rank, n, self.size)
         self._decompose(state.x[mine], np.ones(len(mine)))
-        self.check_thickness(interaction_range)
         if self.box is not None:
             lo, hi = np.asarray(self.box.lo, float), np.asarray(self.box.hi, float)
             wrap(state.x, n, lo, hi, np.asarray(self.box.periodic, np.bool_))
-        keep = np.flatnonzero(self.tree.owner(state.x[:n]) == self.rank)
+        owner = self.tree.owner(state.x[:n])
+        radius = state.radius[:n]
+        skin = float(interaction_range) - 2.0 * float(radius.max(initial=0.0))
+        rmax_of = rank_rmax(owner, radius, self.size)
+        need = halo_requirement(self.tree.lo, self.tree.hi, rmax_of, skin)
+        if thickness_violations(self.tree.lo, self.tree.hi, need):
+            # every rank holds every particle here, so each finds the same answer without communicating
+            periodic = (False,) * 3 if self.box is None else tuple(self.box.periodic)
+            lo_b = None if self.box is None else self.box.lo
+            hi_b = None if self.box is None else self.box.hi
+            best = largest_feasible_ranks(state.x[:n], radius, np.ones(n), skin, self.size - 1, lo_b, hi_b,
+                                          periodic)
+            check_thickness(self.tree.lo, self.tree.hi, need, largest_feasible=best)
+        keep = np.flatnonzero(owner == self.rank)
         state.permute_local(keep)   # keeps the first len(keep) rows in this order
         state.n_local = len(keep)
         self._r_max = None
@@ -247,26 +264,8 @@ class MPIDomain:
         r = state.radius[:n]
         my_rmax = float(r.max()) if n else 0.0
         rmax_of = np.asarray(self.comm.allgather(my_rmax))
-        length = np.zeros(3) if self.box is None else np.asarray(self.box.hi, float) - np.asarray(self.box.lo, float)
-        shifts = [np.array(s, float) * length for s in product(*[(-1, 0, 1) if periodic[d] else (0,)
-                                                                  for d in range(3)])]
-        lo_me, hi_me = self.tree.lo[self.rank], self.tree.hi[self.rank]
-        reach = 2.0 * r_max_global + skin
-        # particles deep inside their own box are nobody's ghost
-        inner = np.minimum(x - lo_me, hi_me - x).min(axis=1) if n else np.zeros(0)
-        cand = np.flatnonzero(inner < r + rmax_of.max() + skin)
-        xc, rc = x[cand], r[cand]
-        sends = {}       # q -> list of (rows, shift)
-        for q in range(self.size):
-            for s in shifts:
-                if q == self.rank and not s.any():
-                    continue
-                if box_box_distance_sq(lo_me + s, hi_me + s, self.tree.lo[q], self.tree.hi[q]) >= reach * reach:
-                    continue
-                cut = rc + rmax_of[q] + skin
-                near = point_box_distance_sq(xc + s, self.tree.lo[q], self.tree.hi[q]) < cut * cut
-                if near.any():
-                    sends.setdefault(q, []).append((cand[near], s))
+        shifts = [np.zeros(3)] if self.box is None else periodic_shifts(self.box.lo, self.box.hi, periodic)
+        sends = ghost_sends(x, r, self.rank, self.tree.lo, self.tree.hi, rmax_of, skin, r_max_global, shifts)
         # self images first, then ghosts from other ranks in rank order
         self_rows = [(rows, s) for rows, s in sends.pop(self.rank, [])]
         send_rows = {}
@@ -379,3 +378,43 @@ class MPIDomain:
 
     def abort(self, code: int = 1) -> None:
         self.comm.Abort(code)
+
+
+def measure_message_costs(comm=None, sizes=(9, 900, 9000, 36000), repeats: int = 2000) -> dict:
+    """Point-to-point latency [s] and time per byte [s/B] (ping-pong between ranks 0 and 1, half the round
+    trip, least squares over message sizes of float64 rows), and the time of one small allreduce [s] (the
+    2-float max of every step). Collective over comm (>= 2 ranks); every rank gets the same dict."""
+    MPI = _mpi()
+    comm = comm if comm is not None else MPI.COMM_WORLD
+    if comm.size < 2:
+        raise ValueError("measure_message_costs needs at least 2 ranks (run it under mpiexec -n 2)")
+    rows = []
+    for n in sizes:
+        buf = np.zeros(n)
+        times = np.empty(repeats)
+        comm.Barrier()
+        for k in range(repeats):
+            t = time.perf_counter()
+            if comm.rank == 0:
+                comm.Send(buf, dest=1, tag=3)
+                comm.Recv(buf, source=1, tag=3)
+            elif comm.rank == 1:
+                comm.Recv(buf, source=0, tag=3)
+                comm.Send(buf, dest=0, tag=3)
+            times[k] = time.perf_counter() - t
+        # the median call: on a shared machine other processes delay some calls by a scheduler slice
+        rows.append((buf.nbytes, float(np.median(times)) / 2.0))
+    a = np.array(rows)
+    beta, alpha = np.polyfit(a[:, 0], a[:, 1], 1)
+    small = np.zeros(2)
+    out_ = np.empty(2)
+    times = np.empty(repeats)
+    comm.Barrier()
+    for k in range(repeats):
+        t = time.perf_counter()
+        comm.Allreduce(small, out_, op=MPI.MAX)
+        times[k] = time.perf_counter() - t
+    allreduce = float(np.median(times))
+    res = {"latency_s": float(max(alpha, 0.0)), "seconds_per_byte": float(beta), "allreduce_s": float(allreduce),
+           "ranks": comm.size, "pingpong": [(int(b), float(s)) for b, s in rows]}
+    return comm.bcast(res, root=0)

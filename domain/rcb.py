@@ -110,13 +110,20 @@ def box_box_distance_sq(lo1, hi1, lo2, hi2) -> float:
     return float((d * d).sum())
 
 
-def check_thickness(lo: np.ndarray, hi: np.ndarray, interaction_range: float) -> None:
-    """Raise if a subdomain (rows of lo, hi [m]) is thinner than the interaction range [m] on a finite axis."""
+def check_thickness(lo: np.ndarray, hi: np.ndarray, interaction_range, largest_feasible: int | None = None) -> None:
+    """Raise if a subdomain (rows of lo, hi [m]) is thinner than its interaction range [m] on a finite axis.
+
+    interaction_range: one value, or one per subdomain (``domain.plan.halo_requirement``: the local range).
+    largest_feasible: the largest rank count that would be accepted, named in the message when given.
+    """
     ext = np.asarray(hi) - np.asarray(lo)
+    need = np.broadcast_to(np.asarray(interaction_range, float), (len(ext),))
     for r in range(len(ext)):
         for d in range(3):
-            if np.isfinite(ext[r, d]) and ext[r, d] < interaction_range:
+            if np.isfinite(ext[r, d]) and ext[r, d] < need[r]:
+                hint = (f"at most {largest_feasible} ranks fit" if largest_feasible is not None
+                        else "use fewer ranks")
                 raise ValueError(
                     f"{len(ext)} ranks cannot host this domain: subdomain of rank {r} is {ext[r, d]:.4g} m thick "
-                    f"along {'xyz'[d]}, thinner than the interaction range {interaction_range:.4g} m "
-                    f"(2 x largest radius + skin); use fewer ranks")
+                    f"along {'xyz'[d]}, thinner than the interaction range {need[r]:.4g} m its halo needs "
+                    f"(largest radius it owns + largest radius it can meet + 1.5 skin); {hint}")

@@ -101,3 +101,70 @@ def test_bisection_balances_work_not_volume():
     assert loads.max() / loads.mean() < 1.05
     counts = np.bincount(tree.owner(x), minlength=4)
     assert counts.max() / counts.min() > 2.0   # equal volumes or counts would not have balanced it
+
+
+COARSE = 2.2e-3      # [m] coarse grains of the two-zone oracle: 4x the fine ones (0.4-0.6 mm)
+TWO_ZONE_STEPS = 3000
+
+
+def _two_zone_trees():
+    import numpy as np
+
+    sys.path.insert(0, str(HERE))
+    from mpi_oracle import build
+
+    from domain.plan import halo_requirement, rank_rmax, thickness_violations
+    from domain.rcb import build_rcb
+    parts, _, box, settings = build(PACKING, coarse_radius=COARSE)
+    x, r = parts.x, parts.radius
+    lo = np.array([box.lo[0], box.lo[1], -np.inf])
+    hi = np.array([box.hi[0], box.hi[1], np.inf])
+    out = {}
+    for p in (2, 3, 4):
+        # the tree MPIDomain.setup builds: by count, x and y periodic, z open
+        tree = build_rcb(x, np.ones(len(x)), lo, hi, p, lambda a: a, lambda a, b: (a, b))
+        need = halo_requirement(tree.lo, tree.hi, rank_rmax(tree.owner(x), r, p), settings.skin)
+        out[p] = (tree, float(2.0 * r.max() + settings.skin), need, thickness_violations(tree.lo, tree.hi, need))
+    return out
+
+
+def test_local_halo_guard_accepts_what_the_global_one_refused_and_stays_exact(tmp_path):
+    import numpy as np
+
+    from domain.rcb import check_thickness
+    trees = _two_zone_trees()
+    tree, global_range, need, bad = trees[3]
+    # the old guard (every subdomain against 2 x the coarse radius + skin) refuses 3 ranks ...
+    with pytest.raises(ValueError, match="3 ranks cannot host this domain"):
+        check_thickness(tree.lo, tree.hi, global_range)
+    # ... where the fine subdomain only needs fine radius + the coarse radius it meets + 1.5 skin
+    assert not bad
+    assert need.min() < 0.7 * global_range and np.isclose(need.max(), global_range + 0.5e-4, rtol=0.05)
+    res = {}
+    for p in (1, 3):
+        out = tmp_path / f"two_zone_{p}.json"
+        proc = launch(p, "--steps", str(TWO_ZONE_STEPS), "--out", str(out), "--coarse-radius", str(COARSE))
+        assert proc.returncode == 0, proc.stderr[-3000:]
+        res[p] = json.loads(out.read_text())
+    assert res[1]["rebuilds"] > 5, "the run must cross neighbour rebuilds (and migrations)"
+    for key in ("checksum", "wall_forces", "kinetic_energy", "elastic_energy", "contacts_per_particle", "rebuilds"):
+        assert res[3][key] == res[1][key], key
+
+
+def test_a_truly_thin_decomposition_is_refused_naming_the_largest_rank_count_that_fits():
+    import numpy as np
+
+    from domain.plan import largest_feasible_ranks, plan_decomposition
+    from domain.rcb import check_thickness
+    rng = np.random.default_rng(3)
+    x = rng.random((3000, 3)) * 0.02
+    r = np.full(len(x), 1.5e-3)       # a periodic 2 cm cube: every box is finite; each needs 3 mm + 1.5 skin
+    box = dict(lo=np.zeros(3), hi=np.full(3, 0.02), periodic=(True, True, True))
+    best = largest_feasible_ranks(x, r, np.ones(len(x)), 1e-4, 512, **box)
+    assert 8 <= best < 512
+    ok = plan_decomposition(x, r, np.ones(len(x)), best, 1e-4, **box)
+    assert ok.feasible and np.all(ok.required == 3e-3 + 1.5e-4)
+    bad = plan_decomposition(x, r, np.ones(len(x)), best + 1, 1e-4, **box)
+    assert not bad.feasible
+    with pytest.raises(ValueError, match=rf"{best + 1} ranks cannot host .* at most {best} ranks fit"):
+        check_thickness(bad.lo, bad.hi, bad.required, largest_feasible=best)
