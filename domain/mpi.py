@@ -37,7 +37,7 @@ class MPIDomain:
     """Spatial decomposition over MPI ranks."""
 
     def __init__(self, box: Box | None = None, comm=None, rebalance_threshold: float = 1.15,
-                 balance_every: int = 10, verbose: bool = True):
+                 balance_every: int = 10, verbose: bool = True, strict_halo: bool = False):
         MPI = _mpi()
         self.MPI = MPI
         self.comm = comm if comm is not None else MPI.COMM_WORLD
@@ -47,6 +47,8 @@ class MPIDomain:
         self.rebalance_threshold = rebalance_threshold
         self.balance_every = balance_every
         self.verbose = verbose
+        self.strict_halo = strict_halo
+        self.thin_subdomains = 0     # subdomains thinner than their local halo range at setup (domain.plan)
         self.tree = None
         self.ghost_owner = np.zeros(0, np.int64)
         self.comm_seconds = 0.0
@@ -152,8 +154,11 @@ class MPIDomain:
     def setup(self, state, interaction_range: float) -> None:
         """Decompose the (identical on every rank) initial particles by count and keep this rank's share.
 
-        interaction_range = 2 r_max + skin [m] (the global one); what is checked is each subdomain's local
-        requirement (domain.plan.halo_requirement), and a refusal names the largest rank count that fits.
+        interaction_range = 2 r_max + skin [m] (the global one). No subdomain thickness is required: ghosts go
+        straight to every rank within reach and migration is all-to-all (domain.plan's module doc;
+        tests/test_mpi.py runs boxes thinner than their grains bit for bit). Subdomains thinner than their
+        local halo range (domain.plan.halo_requirement) are counted in ``thin_subdomains`` and reported;
+        with ``strict_halo`` they are refused, naming the largest rank count that has none.
         """
         n = state.n_local
         # every rank holds all particles: bisect a disjoint 1/P slice each, so the sums count each once
@@ -165,9 +170,10 @@ class MPIDomain:
         owner = self.tree.owner(state.x[:n])
         radius = state.radius[:n]
         skin = float(interaction_range) - 2.0 * float(radius.max(initial=0.0))
-        rmax_of = rank_rmax(owner, radius, self.size)
-        need = halo_requirement(self.tree.lo, self.tree.hi, rmax_of, skin)
-        if thickness_violations(self.tree.lo, self.tree.hi, need):
+        need = halo_requirement(self.tree.lo, self.tree.hi, rank_rmax(owner, radius, self.size), skin)
+        thin = thickness_violations(self.tree.lo, self.tree.hi, need)
+        self.thin_subdomains = len({r for r, *_ in thin})
+        if thin and self.strict_halo:
             # every rank holds every particle here, so each finds the same answer without communicating
             periodic = (False,) * 3 if self.box is None else tuple(self.box.periodic)
             lo_b = None if self.box is None else self.box.lo
@@ -175,6 +181,14 @@ class MPIDomain:
             best = largest_feasible_ranks(state.x[:n], radius, np.ones(n), skin, self.size - 1, lo_b, hi_b,
                                           periodic)
             check_thickness(self.tree.lo, self.tree.hi, need, largest_feasible=best)
+        if thin:
+            r, d, t, req = min(thin, key=lambda v: v[2] / v[3])
+            msg = (f"{self.thin_subdomains} of {self.size} subdomains are thinner than their local halo range "
+                   f"(rank {r}: {t:.4g} m along {'xyz'[d]}, range {req:.4g} m): their ghosts come from beyond the "
+                   "adjacent boxes, which is correct but sends more halo")
+            self.log.append(msg)
+            if self.verbose and self.rank == 0:
+                print("vcc: " + msg, flush=True)
         keep = np.flatnonzero(owner == self.rank)
         state.permute_local(keep)   # keeps the first len(keep) rows in this order
         state.n_local = len(keep)
@@ -389,7 +403,7 @@ def measure_message_costs(comm=None, sizes=(9, 900, 9000, 36000), repeats: int =
     if comm.size < 2:
         raise ValueError("measure_message_costs needs at least 2 ranks (run it under mpiexec -n 2)")
     rows = []
-    for n in sizes:
+    for n in (sizes[0],) + tuple(sizes):    # the first round only warms up the transport
         buf = np.zeros(n)
         times = np.empty(repeats)
         comm.Barrier()
@@ -404,6 +418,7 @@ def measure_message_costs(comm=None, sizes=(9, 900, 9000, 36000), repeats: int =
             times[k] = time.perf_counter() - t
         # the median call: on a shared machine other processes delay some calls by a scheduler slice
         rows.append((buf.nbytes, float(np.median(times)) / 2.0))
+    rows = rows[1:]
     a = np.array(rows)
     beta, alpha = np.polyfit(a[:, 0], a[:, 1], 1)
     small = np.zeros(2)

@@ -45,11 +45,13 @@ def build_rcb(x: np.ndarray, weight: np.ndarray, lo, hi, n_ranks: int, allreduce
     """
     tree = RCBTree(n_ranks)
 
-    def recurse(mask, blo, bhi, r0, r1):
+    def recurse(idx, blo, bhi, r0, r1):
+        # idx: rows of x inside this node, in increasing order (the same values a boolean mask would pick,
+        # without touching all of x at every node: P nodes cost O(N log P), not O(N P))
         if r1 - r0 == 1:
             tree.lo[r0], tree.hi[r0] = blo, bhi
             return -(r0 + 1)
-        pts = x[mask]
+        pts = x[idx]
         plo = pts.min(axis=0) if len(pts) else np.full(3, np.inf)
         phi = pts.max(axis=0) if len(pts) else np.full(3, -np.inf)
         plo, phi = allreduce_minmax(plo, phi)
@@ -63,7 +65,7 @@ def build_rcb(x: np.ndarray, weight: np.ndarray, lo, hi, n_ranks: int, allreduce
         mid = r0 + (r1 - r0) // 2
         frac = (mid - r0) / (r1 - r0)
         coord = pts[:, axis]
-        hist = np.histogram(coord, bins=N_BINS, range=(a0, a1), weights=weight[mask])[0] if len(pts) else \
+        hist = np.histogram(coord, bins=N_BINS, range=(a0, a1), weights=weight[idx])[0] if len(pts) else \
             np.zeros(N_BINS)
         hist = allreduce_sum(hist)
         cum = np.cumsum(hist)
@@ -85,14 +87,12 @@ def build_rcb(x: np.ndarray, weight: np.ndarray, lo, hi, n_ranks: int, allreduce
         lhi[axis] = cut
         rlo = blo.copy()
         rlo[axis] = cut
-        go_left = np.zeros(len(x), bool)
-        go_left[mask] = x[mask, axis] < cut
-        go_right = mask & ~go_left
-        tree.left[node] = recurse(go_left, blo.copy(), lhi, r0, mid)
-        tree.right[node] = recurse(go_right, rlo, bhi.copy(), mid, r1)
+        go_left = coord < cut
+        tree.left[node] = recurse(idx[go_left], blo.copy(), lhi, r0, mid)
+        tree.right[node] = recurse(idx[~go_left], rlo, bhi.copy(), mid, r1)
         return node
 
-    recurse(np.ones(len(x), bool), np.asarray(lo, float).copy(), np.asarray(hi, float).copy(), 0, n_ranks)
+    recurse(np.arange(len(x)), np.asarray(lo, float).copy(), np.asarray(hi, float).copy(), 0, n_ranks)
     return tree
 
 

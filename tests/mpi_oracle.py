@@ -70,11 +70,12 @@ def main(argv=None):
     ap.add_argument("--packing", default=str(SHARED / "bench" / "pack20k.npz"))
     ap.add_argument("--slab", type=float, default=0.25)
     ap.add_argument("--out", default=None)
+    ap.add_argument("--strict-halo", action="store_true", help="refuse subdomains thinner than their local halo")
     ap.add_argument("--coarse-radius", type=float, default=0.0, help="[m] > 0: a two-zone packing (two_zone)")
     ap.add_argument("--fail-on-rank", type=int, default=-1, help="raise on this rank after 20 steps (fault test)")
     args = ap.parse_args(argv)
     parts, walls, box, settings = build(Path(args.packing), args.slab, coarse_radius=args.coarse_radius)
-    domain = make_domain(box, verbose=False)
+    domain = make_domain(box, verbose=False, **({'strict_halo': True} if args.strict_halo else {}))
     sim = vcc.Simulation(parts, bench_model(), settings, walls=walls, box=box, domain=domain, verbose=False,
                          wall_contact=bench_model(), failure_path=None)
     forces = []
@@ -88,7 +89,8 @@ def main(argv=None):
               "checksum": sim.checksum(), "rebuilds": sim.rebuilds, "wall_forces": forces,
               "kinetic_energy": sim.kinetic_energy(), "elastic_energy": sim.elastic_energy(),
               "contacts_per_particle": sim.contacts_per_particle(),
-              "imbalance": getattr(sim.domain, "imbalance", 1.0)}
+              "imbalance": getattr(sim.domain, "imbalance", 1.0),
+              "thin_subdomains": getattr(sim.domain, "thin_subdomains", 0)}
     if sim.domain.rank == 0:
         text = json.dumps(result)
         if args.out:

@@ -5,6 +5,7 @@ timeout, so a deadlock fails instead of hanging.
 """
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -103,52 +104,60 @@ def test_bisection_balances_work_not_volume():
     assert counts.max() / counts.min() > 2.0   # equal volumes or counts would not have balanced it
 
 
-COARSE = 2.2e-3      # [m] coarse grains of the two-zone oracle: 4x the fine ones (0.4-0.6 mm)
+COARSE = 3.5e-3      # [m] coarse grains of the two-zone oracle: 7x the fine ones (0.4-0.6 mm)
 TWO_ZONE_STEPS = 3000
 
 
-def _two_zone_trees():
+def _two_zone_tree(ranks: int):
     import numpy as np
 
     sys.path.insert(0, str(HERE))
     from mpi_oracle import build
 
-    from domain.plan import halo_requirement, rank_rmax, thickness_violations
+    from domain.plan import halo_requirement, rank_rmax
     from domain.rcb import build_rcb
     parts, _, box, settings = build(PACKING, coarse_radius=COARSE)
     x, r = parts.x, parts.radius
     lo = np.array([box.lo[0], box.lo[1], -np.inf])
     hi = np.array([box.hi[0], box.hi[1], np.inf])
-    out = {}
-    for p in (2, 3, 4):
-        # the tree MPIDomain.setup builds: by count, x and y periodic, z open
-        tree = build_rcb(x, np.ones(len(x)), lo, hi, p, lambda a: a, lambda a, b: (a, b))
-        need = halo_requirement(tree.lo, tree.hi, rank_rmax(tree.owner(x), r, p), settings.skin)
-        out[p] = (tree, float(2.0 * r.max() + settings.skin), need, thickness_violations(tree.lo, tree.hi, need))
-    return out
+    # the tree MPIDomain.setup builds: by count, x and y periodic, z open
+    tree = build_rcb(x, np.ones(len(x)), lo, hi, ranks, lambda a: a, lambda a, b: (a, b))
+    need = halo_requirement(tree.lo, tree.hi, rank_rmax(tree.owner(x), r, ranks), settings.skin)
+    return tree, float(2.0 * r.max() + settings.skin), need, float(r.max())
 
 
-def test_local_halo_guard_accepts_what_the_global_one_refused_and_stays_exact(tmp_path):
+def _two_zone(ranks: int, tmp_path: Path, *extra):
+    out = tmp_path / f"two_zone_{ranks}{'_'.join(extra)}.json"
+    proc = launch(ranks, "--steps", str(TWO_ZONE_STEPS), "--out", str(out), "--coarse-radius", str(COARSE), *extra)
+    return proc, (json.loads(out.read_text()) if proc.returncode == 0 else None)
+
+
+def test_two_zone_decomposition_thinner_than_its_grains_is_exact(tmp_path):
     import numpy as np
 
     from domain.rcb import check_thickness
-    trees = _two_zone_trees()
-    tree, global_range, need, bad = trees[3]
-    # the old guard (every subdomain against 2 x the coarse radius + skin) refuses 3 ranks ...
+    tree, global_range, need, r_coarse = _two_zone_tree(3)
+    thick = (tree.hi - tree.lo)[:, :2].min(axis=1)     # x, y: the cut (periodic) axes
+    # the old guard (2 x the coarse radius + skin everywhere) refused 3 ranks; the fine box of rank 0 is even
+    # thinner than its local halo range (a fine radius + the coarse radius it meets + 1.5 skin), and thinner
+    # than one coarse grain is wide
     with pytest.raises(ValueError, match="3 ranks cannot host this domain"):
         check_thickness(tree.lo, tree.hi, global_range)
-    # ... where the fine subdomain only needs fine radius + the coarse radius it meets + 1.5 skin
-    assert not bad
-    assert need.min() < 0.7 * global_range and np.isclose(need.max(), global_range + 0.5e-4, rtol=0.05)
+    assert thick[0] < need[0] and thick[0] < 2 * r_coarse
     res = {}
     for p in (1, 3):
-        out = tmp_path / f"two_zone_{p}.json"
-        proc = launch(p, "--steps", str(TWO_ZONE_STEPS), "--out", str(out), "--coarse-radius", str(COARSE))
+        proc, res[p] = _two_zone(p, tmp_path)
         assert proc.returncode == 0, proc.stderr[-3000:]
-        res[p] = json.loads(out.read_text())
     assert res[1]["rebuilds"] > 5, "the run must cross neighbour rebuilds (and migrations)"
+    assert res[3]["thin_subdomains"] >= 1
     for key in ("checksum", "wall_forces", "kinetic_energy", "elastic_energy", "contacts_per_particle", "rebuilds"):
         assert res[3][key] == res[1][key], key
+    # the strict (neighbour-only halo) guard refuses it and names the rank count that has no thin box
+    assert np.all((_two_zone_tree(2)[0].hi - _two_zone_tree(2)[0].lo)[:, :2].min(axis=1) >= _two_zone_tree(2)[2])
+    proc, _ = _two_zone(3, tmp_path, "--strict-halo")
+    assert proc.returncode != 0
+    assert re.search(r"3 ranks cannot host this domain: subdomain of rank 0 is .* thinner than the interaction "
+                     r"range .* at most 2 ranks fit", proc.stderr), proc.stderr[-2000:]
 
 
 def test_a_truly_thin_decomposition_is_refused_naming_the_largest_rank_count_that_fits():

@@ -15,6 +15,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 "(default: the embedded small chamber).")
     c.add_argument("job", nargs="?", metavar="JOB", help="job file or name in jobs/ (default: small chamber)")
     c.add_argument("--ranks", type=positive_int, default=1, metavar="P", help="MPI ranks (default 1)")
+    c.add_argument("--no-decomposition", action="store_true",
+                   help="skip the simulated decomposition that --ranks P > 1 runs (sampled specimen, RCB, halo)")
     c.add_argument("--rate", type=float, default=4.0e6, metavar="R",
                    help="particle-steps per second per rank (default 4e6, measured with vcc bench)")
     return c
@@ -29,4 +31,13 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as exc:
         return error("check", exc)
     print(estimate.format_estimate(est, job))
+    if args.ranks > 1 and not args.no_decomposition:
+        from vcc.chamber import scaleout   # numba neighbour build: only when a decomposition is asked for
+        if args.ranks > scaleout.MAX_RANKS:
+            print(f"  simulated decomposition: skipped, --ranks {args.ranks} > {scaleout.MAX_RANKS}")
+        else:
+            try:
+                print(scaleout.format_scaleout(scaleout.scaleout(job, args.ranks)))
+            except ValueError as exc:
+                return error("check", exc)
     return 0

@@ -1,0 +1,86 @@
+"""``vcc check --ranks P``'s simulated decomposition (vcc.chamber.scaleout, domain.plan) against the real
+MPIDomain, and its report."""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from test_mpi import mpiexec   # the same mpiexec discovery as the oracle tests
+
+HERE = Path(__file__).resolve().parent
+
+
+def _real(ranks: int, tmp_path: Path) -> dict:
+    import os
+    out = tmp_path / f"ranks_{ranks}.json"
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    cmd = [mpiexec(), "--oversubscribe", "-n", str(ranks), sys.executable, str(HERE / "scaleout_ranks.py"),
+           "--out", str(out)]
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+@pytest.mark.mpi
+@pytest.mark.skipif(not Path(mpiexec()).exists() and mpiexec() == "mpiexec", reason="needs mpiexec")
+@pytest.mark.parametrize("ranks", [2, 4])
+def test_simulated_decomposition_matches_the_real_one(ranks, tmp_path):
+    from domain.plan import plan_decomposition
+    from vcc.chamber.job import embedded_small_job
+    from vcc.chamber.scaleout import candidate_pairs, sample_specimen
+    x, r, _ = sample_specimen(embedded_small_job())
+    skin = 0.2 * float(r.min())
+    # MPIDomain.setup bisects by count; before any rebalancing that is the tree the halo is built on
+    plan = plan_decomposition(x, r, np.ones(len(r)), ranks, skin, pairs=candidate_pairs(x, r, skin))
+    real = _real(ranks, tmp_path)
+    assert real["owned"] == plan.owned.tolist()
+    assert real["ghosts"] == plan.ghosts.tolist()
+    assert real["sent"] == plan.sent.tolist()
+    assert real["messages"] == plan.messages.tolist()
+    assert real["halo_bytes"] == plan.halo_bytes.tolist()
+    assert real["pairs"] == plan.pairs.tolist()
+    assert min(real["ghosts"]) > 0 and sum(real["owned"]) == len(r)
+
+
+def test_sampled_specimen_has_the_job_statistics():
+    from vcc.chamber import estimate
+    from vcc.chamber.job import embedded_small_job
+    from vcc.chamber.scaleout import sample_specimen
+    job = embedded_small_job()
+    x, r, zone = sample_specimen(job)
+    est = estimate.estimate(job)
+    ms = job.multiscale_zones()
+    rc = np.hypot(x[:, 0], x[:, 1])
+    for z in est.zones:
+        rows = zone == z.zone
+        # the count the estimate expects, to sampling noise; every grain inside its annulus and the height
+        assert abs(rows.sum() - z.particles) < 0.05 * z.particles + 30
+        assert rc[rows].min() >= ms.inner_radii[z.zone] and rc[rows].max() <= z.outer_radius
+        assert 2 * r[rows].max() <= z.d_max * (1 + 1e-9) and 2 * r[rows].min() >= z.d_min * (1 - 1e-9)
+    assert x[:, 2].min() >= 0 and x[:, 2].max() <= job.chamber.height
+    # each zone's solid is its volume x (1 - porosity), as generation makes it
+    for z in est.zones:
+        rows = zone == z.zone
+        solid = (4.0 / 3.0 * np.pi * r[rows] ** 3).sum()
+        assert solid == pytest.approx(z.volume * (1 - job.sand.target_porosity), rel=0.02)
+
+
+def test_scaleout_report_and_efficiency_model():
+    from vcc.chamber import scaleout as S
+    from vcc.chamber.job import embedded_small_job
+    job = embedded_small_job()
+    one = S.scaleout(job, 1)
+    assert one.efficiency == pytest.approx(1.0)
+    four = S.scaleout(job, 4)
+    assert four.plan.owned.sum() == one.particles and four.plan.imbalance < 1.1
+    # a halo costs: 4 ranks do less than 1/4 of the serial step each, but more than 1/4 in all
+    assert 0.25 * one.step_time < four.step_time < one.step_time and 0.5 < four.efficiency < 1.0
+    text = S.format_scaleout(four)
+    for word in ("particles per rank", "ghosts", "candidate pairs", "imbalance", "halo per step", "memory per rank",
+                 "parallel efficiency", "costs measured 2026-12-15"):
+        assert word in text
+    with pytest.raises(ValueError, match="ranks = 5000"):
+        S.scaleout(job, 5000)
