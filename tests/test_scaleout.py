@@ -84,3 +84,25 @@ def test_scaleout_report_and_efficiency_model():
         assert word in text
     with pytest.raises(ValueError, match="ranks = 5000"):
         S.scaleout(job, 5000)
+
+
+def test_vcc_check_ranks_prints_the_simulated_decomposition(capsys):
+    from vcc.cli.check import main
+    assert main(["small_chamber", "--ranks", "4"]) == 0
+    out = capsys.readouterr().out
+    assert "simulated decomposition on 4 ranks" in out and "parallel efficiency" in out
+    assert main(["small_chamber", "--ranks", "4", "--no-decomposition"]) == 0
+    assert "simulated decomposition" not in capsys.readouterr().out
+
+
+def test_single_scale_job_keeps_the_lab_rd_without_multiscaling():
+    from vcc.chamber import estimate
+    from vcc.chamber.job import LAB_RD, load_job
+    job = load_job(HERE.parent / "jobs" / "enel_ismes_bc1_122_single_scale.toml")
+    multi = load_job(HERE.parent / "jobs" / "enel_ismes_bc1_122.toml")
+    est = estimate.estimate(job)
+    assert job.zones.factors == (25,) and len(est.zones) == 1
+    assert abs(est.rd - LAB_RD) < 0.01 * LAB_RD and est.tip_grains >= 10
+    # the multi-scaled job's fine zone everywhere: ~14x its particles, the same smallest grain and time step
+    assert 10 < est.particles / estimate.estimate(multi).particles < 20
+    assert est.dt == estimate.estimate(multi).dt
