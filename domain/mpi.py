@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import math
 import time
+
 import numpy as np
 
 from .box import Box

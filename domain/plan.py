@@ -6,20 +6,22 @@ same RCB (``build_rcb`` with identity reductions) and the same ghost selection f
 ghost counts and halo bytes it reports are the ones ``MPIDomain`` would build for the same particles
 (``tests/test_scaleout.py`` checks them against ``MPIDomain`` on 2 and 4 ranks).
 
-The halo requirement. Rank q imports as ghosts every particle j (of any rank) within r_j + r_max(q) + skin of
-its box, r_max(q) its largest owned radius, and keeps them until the next neighbour rebuild, which the engine
-triggers as soon as any particle has moved skin/2. A subdomain whose box is at least
+The local halo range. Rank q imports as ghosts every particle j (of any rank) within r_j + r_max(q) + skin
+of its box, r_max(q) its largest owned radius, and keeps them until the next neighbour rebuild, which the
+engine triggers as soon as any particle has moved skin/2. Correctness needs no minimum box thickness: each
+ghost is sent straight from its owner to every rank within that reach (no relay through face neighbours),
+the owner's particle is inside its own box at the rebuild so it is nearer its own boundary than any other
+box, migration is all-to-all, and the pair list is fixed until the next rebuild. (tests/test_mpi.py runs a
+box thinner than one of its grains bit for bit.) What thickness buys is a bounded halo: a box at least
 
     t(q) = r_max(q) + R_meet(q) + skin + skin / 2
 
 thick on every cut axis, R_meet(q) being the largest radius among q and the ranks whose boxes come within
-r_max(q) + r_max(p) + skin of q's (what its boundary particles can meet), has a halo shell no thicker than
-the box itself: every ghost comes from a rank whose box is within one local interaction range, and a
-particle that drifts skin/2 out of its box between rebuilds is still inside the shell its neighbours import.
-It is the *local* range: a fine subdomain far from the coarse zone only needs fine-grain thickness. (The
-halo itself sends each ghost straight to every rank within reach, and migration is all-to-all, so thinner
-boxes would still give the right answer; the requirement keeps the ghost shell, and with it the message
-count and halo volume, bounded by the subdomain's own size.)
+r_max(q) + r_max(p) + skin of q's (what its boundary particles can meet), gets its ghosts only from boxes
+within one local range, even after a skin/2 drift. It is the *local* range: a fine subdomain far from the
+coarse zone only needs fine-grain thickness. ``halo_requirement`` computes it, ``MPIDomain`` reports the
+boxes thinner than it (and refuses them with ``strict_halo``), ``largest_feasible_ranks`` finds the largest
+rank count without any.
 """
 from __future__ import annotations
 

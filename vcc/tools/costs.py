@@ -20,12 +20,13 @@ import time
 
 import numpy as np
 
+from domain import Box
 from domain.ghosts import pack_xvw, unpack_xvw
-from vcc.engine.walls import PlaneWall
-from vcc.tools.bench import BENCH_DT, BENCH_SKIN, bench_model, load_packing
+
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation, warm_compile
-from domain import Box
+from vcc.engine.walls import PlaneWall
+from vcc.tools.bench import BENCH_DT, BENCH_SKIN, bench_model, load_packing
 
 PACK = os.path.join(os.path.dirname(__file__), "..", "..", "..", "shared", "bench", "pack20k.npz")
 
