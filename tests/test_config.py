@@ -456,3 +456,86 @@ def test_vcc_check_invalid_exits_2(tmp_path):
 def test_a_triaxial_job_given_as_a_chamber_job_says_which_command_runs_it():
     with pytest.raises(C.JobError, match="vcc triaxial"):
         C.load_job(JOBS / "triaxial_ticino.toml")
+
+
+# ----------------------------------------------------------------------------------- what vcc run refuses, vcc check
+# refuses first (issue #17 item 11)
+@pytest.mark.parametrize("porosity", [0.05, 0.95])
+def test_a_porosity_no_sphere_packing_reaches_is_refused_by_the_job(porosity):
+    e = raises_key(MINIMAL.replace("porosity = 0.375", f"porosity = {porosity}"), "sand.porosity", str(porosity))
+    assert e.key == "sand.porosity"
+
+
+def test_vcc_check_refuses_an_impossible_porosity(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(MINIMAL.replace("porosity = 0.375", "porosity = 0.95"))
+    p = vcc("check", bad)
+    assert p.returncode == 2 and "sand.porosity" in p.stderr
+
+
+def test_a_time_step_the_cone_cannot_take_is_refused_before_the_run():
+    """The run sets dt = run.dt_safety x the grains' critical step before the cone exists; the cone's springs
+    then refuse it after consolidation. The limit, computed here by hand for MINIMAL (PFC springs: the ball-wall
+    contact of the smallest grain kn = pi r E_mod, ks = kn / k_ratio, rotation governs: dt_grain = sqrt(I /
+    (ks r^2)) = sqrt(0.4 m k_ratio / (pi r E_mod)); the cone: dt_cone = sqrt(0.4 m / ks_cone)), is
+    dt_safety = dt_cone / dt_grain = sqrt(pi r E_mod / (k_ratio ks_cone))."""
+    job = C.loads_job(MINIMAL)
+    r_min = 0.5 * job.sand.distribution.dmin * job.zones.factors[0]
+    limit = math.sqrt(math.pi * r_min * job.contact.E_mod / (job.contact.k_ratio * job.cone.ks))
+    assert 0.5 < limit < 1.0                      # 0.886 for the ENEL-ISMES grains and cone
+    ok = replace(job, run=replace(job.run, dt_safety=0.99 * limit))
+    E.estimate(ok)
+    bad = replace(job, run=replace(job.run, dt_safety=1.01 * limit))
+    e = raises_key(lambda: E.estimate(bad), "run.dt_safety", f"{limit:.3g}")
+    assert e.key == "run.dt_safety"
+
+
+def test_vcc_check_refuses_a_time_step_too_long_for_the_cone(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(with_line("run", "dt_safety = 0.95"))
+    p = vcc("check", bad)
+    assert p.returncode == 2 and "run.dt_safety" in p.stderr and "cone" in p.stderr
+
+
+def test_rings_thinner_than_the_grains_are_refused():
+    # ENEL-ISMES: H = 1.0 m, the outer zone's largest grain 90 x 0.9 mm = 81 mm: at most 12 rings
+    job = C.loads_job(with_line("boundary", "rings = 12"))
+    assert job.boundary.rings == 12
+    e = raises_key(with_line("boundary", "rings = 1000"), "boundary.rings", "1000")
+    assert e.key == "boundary.rings"
+    raises_key(with_line("boundary", "rings = 13"), "boundary.rings")
+
+
+def test_a_job_beyond_a_day_gets_a_warning():
+    job = C.loads_job(MINIMAL)
+    fast = E.estimate(job, ranks=2)                         # 7.8 h on 2 ranks
+    assert fast.seconds < 86400 and not any("day" in w for w in fast.warnings)
+    slow = E.estimate(job, ranks=2, rate=4e5)               # ten times slower: 3.3 days
+    assert slow.seconds > 86400
+    assert any("day" in w and "2 rank" in w for w in slow.warnings), slow.warnings
+    assert "warning:" in E.format_estimate(slow, job)
+
+
+def test_the_estimate_covers_generation_too():
+    est = E.estimate(C.loads_job(MINIMAL))
+    assert est.generation_steps > 0 and est.generation_seconds > 0
+    assert est.seconds == pytest.approx(est.generation_seconds + est.consolidation_seconds + est.penetration_seconds)
+    assert "generation" in E.format_estimate(est)
+
+
+def test_the_generation_estimate_uses_the_generator_defaults():
+    import inspect
+
+    from vcc.chamber.specimen import generate
+
+    params = inspect.signature(generate).parameters
+    for k, v in E.GENERATION.items():
+        assert params[k].default == v, k
+
+
+def test_vcc_run_refuses_it_too_before_any_step(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text(with_line("run", "dt_safety = 0.95"))
+    p = vcc("run", bad, "--out", tmp_path / "out", "--quiet")
+    assert p.returncode == 2 and "run.dt_safety" in p.stderr, p.stderr
+    assert not list((tmp_path / "out").glob("*.h5")) if (tmp_path / "out").exists() else True

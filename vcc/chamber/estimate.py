@@ -24,6 +24,15 @@ Steps:
   measurement: servo-controlled consolidation with local damping 0.7 typically settles within some tens to a
   few hundred wave crossings; replace it when a consolidation has been timed.
 * penetration = cone.depth / cone.velocity / dt.
+* generation (vcc.chamber.specimen.generate, with its defaults ``GENERATION``): radius expansion
+  ``EXPANSION_STAGES`` x ``steps_per_stage`` (an ESTIMATE: the stages depend on how the lattice packs), then the
+  isotropic compression from the loosened chamber (porosity + ``loosen``) at ``strain_per_step`` per step, then
+  ``settle_steps``.
+
+The run's time step is run.dt_safety x the grains' critical step, set before the cone exists; the cone's springs
+are added after consolidation and refuse a step above their own critical one, so a job whose dt_safety x the
+grains' step exceeds the grain-cone step is refused here (``vcc check``) rather than after consolidation. A job
+beyond ``LONG_JOB_SECONDS`` (a day) on the given ranks gets a warning.
 
 Time = steps x particles / (rate x ranks), ``rate`` = particle-steps per second per core: default
 ``DEFAULT_RATE`` = 4e6, measured with ``vcc bench`` (20,000 spheres, 1 rank: 3.99e6 particle-steps/s on the
@@ -36,14 +45,19 @@ import math
 from dataclasses import dataclass
 
 from vcc.chamber.job import LAB_RD, Job
+from vcc.units import JobError
 
 __all__ = ["DEFAULT_RATE", "BYTES_PER_PARTICLE", "BASE_BYTES_PER_RANK", "CONSOLIDATION_CROSSINGS",
-           "ZoneEstimate", "Estimate", "estimate", "format_estimate", "wave_speed"]
+           "GENERATION", "EXPANSION_STAGES", "LONG_JOB_SECONDS", "long_job_warning", "ZoneEstimate", "Estimate", "estimate", "format_estimate", "wave_speed"]
 
 DEFAULT_RATE = 4.0e6             # particle-steps / s / core (vcc bench, 1 rank)
 BYTES_PER_PARTICLE = 1.0e3       # [B] (vcc bench bytes_per_particle)
 BASE_BYTES_PER_RANK = 160e6      # [B] interpreter + numpy + compiled kernels (measured RSS)
 CONSOLIDATION_CROSSINGS = 100.0  # wave crossings of max(D, H) to consolidate (an estimate)
+# the defaults of vcc.chamber.specimen.generate that set its step count (tests/test_config.py keeps them equal)
+GENERATION = {"steps_per_stage": 50, "settle_steps": 3000, "loosen": 0.06, "strain_per_step": 2e-6}
+EXPANSION_STAGES = 200           # radius-expansion stages (an estimate)
+LONG_JOB_SECONDS = 86400.0       # a job longer than this on the given ranks gets a warning
 
 
 @dataclass(frozen=True)
@@ -69,10 +83,12 @@ class Estimate:
     dt_governed_by: str             # 'grain contact' or 'grain-cone contact'
     dt: float                       # [s] = run.dt_safety x dt_critical
     wave_speed: float               # [m/s]
+    generation_steps: int
     consolidation_steps: int
     penetration_steps: int
     rate: float                     # particle-steps / s / rank
     ranks: int
+    generation_seconds: float
     consolidation_seconds: float
     penetration_seconds: float
     rd: float
@@ -84,16 +100,24 @@ class Estimate:
 
     @property
     def seconds(self) -> float:
-        return self.consolidation_seconds + self.penetration_seconds
+        return self.generation_seconds + self.consolidation_seconds + self.penetration_seconds
 
     @property
     def steps(self) -> int:
-        return self.consolidation_steps + self.penetration_steps
+        return self.generation_steps + self.consolidation_steps + self.penetration_steps
 
 
 def wave_speed(job: Job) -> float:
     """Compression wave speed of a chain of equal grains [m/s]: sqrt(3 E_mod / (2 rho))."""
     return math.sqrt(1.5 * job.contact.E_mod / (job.sand.density * job.run.density_scale))
+
+
+def long_job_warning(seconds: float, ranks: int, rate: float) -> str | None:
+    """The warning of a job longer than LONG_JOB_SECONDS (None when shorter)."""
+    if seconds <= LONG_JOB_SECONDS:
+        return None
+    return (f"the job takes ~{seconds / 86400:.1f} days on {ranks} rank(s) at {rate:.3g} particle-steps/s per rank: "
+            "give it more ranks (vcc check --ranks P shows the time) or coarser zones.factors")
 
 
 def estimate(job: Job, rate: float = DEFAULT_RATE, ranks: int = 1) -> Estimate:
@@ -131,21 +155,35 @@ def estimate(job: Job, rate: float = DEFAULT_RATE, ranks: int = 1) -> Estimate:
     dt_crit = min(dt_grain, dt_cone)
     governed = "grain contact" if dt_grain <= dt_cone else "grain-cone contact"
     dt = job.run.dt_safety * dt_crit
+    if job.run.dt_safety * dt_grain > dt_cone:
+        raise JobError("run.dt_safety", f"key 'run.dt_safety' = {job.run.dt_safety!r}: the run's time step "
+                       f"{job.run.dt_safety:g} x {dt_grain:.4g} s (the grains' critical step, set before the cone "
+                       f"is added) is above the grain-cone critical step {dt_cone:.4g} s (cone.kn, cone.ks on the "
+                       "smallest grain): the cone would be refused after consolidation; use run.dt_safety <= "
+                       f"{dt_cone / dt_grain:.3g}")
 
     c = wave_speed(job)
     length = max(job.chamber.diameter, job.chamber.height)
     n_cons = int(math.ceil(CONSOLIDATION_CROSSINGS * length / (c * dt)))
     n_pen = int(math.ceil(job.cone.depth / job.cone.velocity / dt))
+    g = GENERATION
+    stretch = ((1.0 - n) / (1.0 - n - g["loosen"])) ** (1.0 / 3.0)
+    n_gen = (EXPANSION_STAGES * g["steps_per_stage"] + int(math.ceil((1.0 - 1.0 / stretch) / g["strain_per_step"]))
+             + g["settle_steps"])
     per_second = rate * ranks
     rep = job.report
+    seconds = (n_gen + n_cons + n_pen) * total / per_second
+    long = long_job_warning(seconds, ranks, rate)
+    warnings = tuple(rep.warnings) + ((long,) if long else ())
     return Estimate(
         job_name=job.name, zones=tuple(rows), particles=total,
         memory_bytes=total * BYTES_PER_PARTICLE + ranks * BASE_BYTES_PER_RANK,
         dt_critical=dt_crit, dt_governed_by=governed, dt=dt, wave_speed=c,
-        consolidation_steps=n_cons, penetration_steps=n_pen, rate=float(rate), ranks=ranks,
-        consolidation_seconds=n_cons * total / per_second, penetration_seconds=n_pen * total / per_second,
+        generation_steps=n_gen, consolidation_steps=n_cons, penetration_steps=n_pen, rate=float(rate), ranks=ranks,
+        generation_seconds=n_gen * total / per_second, consolidation_seconds=n_cons * total / per_second,
+        penetration_seconds=n_pen * total / per_second,
         rd=rep.rd, tip_grains=rep.tip_grains, inertial_number=rep.inertial_number,
-        porosity=n, relative_density=job.sand.target_relative_density, warnings=rep.warnings)
+        porosity=n, relative_density=job.sand.target_relative_density, warnings=warnings)
 
 
 def _duration(s: float) -> str:
@@ -189,11 +227,12 @@ def format_estimate(est: Estimate, job: Job | None = None) -> str:
              f"{_bytes(BASE_BYTES_PER_RANK)} per rank)")
     L.append(f"  dt: {est.dt:.4g} s = {est.dt / est.dt_critical:g} x critical {est.dt_critical:.4g} s "
              f"({est.dt_governed_by}, smallest grain)")
-    L.append(f"  steps: consolidation ~{est.consolidation_steps} ({CONSOLIDATION_CROSSINGS:g} wave crossings "
-             f"of the chamber at {est.wave_speed:.0f} m/s, an estimate) + penetration {est.penetration_steps}")
-    L.append(f"  time on {est.ranks} rank(s) at {est.rate:.3g} particle-steps/s per rank: consolidation "
-             f"{_duration(est.consolidation_seconds)}, penetration {_duration(est.penetration_seconds)}, "
-             f"total {_duration(est.seconds)}")
+    L.append(f"  steps: generation ~{est.generation_steps} (an estimate) + consolidation ~{est.consolidation_steps} "
+             f"({CONSOLIDATION_CROSSINGS:g} wave crossings of the chamber at {est.wave_speed:.0f} m/s, an estimate) + "
+             f"penetration {est.penetration_steps}")
+    L.append(f"  time on {est.ranks} rank(s) at {est.rate:.3g} particle-steps/s per rank: generation "
+             f"{_duration(est.generation_seconds)}, consolidation {_duration(est.consolidation_seconds)}, "
+             f"penetration {_duration(est.penetration_seconds)}, total {_duration(est.seconds)}")
     L.append(f"  Rd = D/d_c = {est.rd:.4g} (lab {LAB_RD:g}); ~{est.tip_grains:.3g} grains on the cone tip; "
              f"inertial number near the cone {est.inertial_number:.2g}")
     for w in est.warnings:

@@ -83,6 +83,9 @@ GSD_BUILTIN = "ticino_ts4"
 K_MIN, K_MAX = 0.2, 1.5
 # above this a stress is probably a unit slip, and Ticino grains would crush (not modelled): a warning
 STRESS_WARN = 5.0e6
+# target porosities a specimen of spheres can be generated at (vcc.chamber.specimen.SpecimenSpec refuses others):
+# random packings of sand-like gradings lie between about 0.35 (dense) and 0.5 (loose)
+POROSITY_RANGE = (0.2, 0.6)
 MIN_TIP_GRAINS = 10.0   # design rule of the VCC: >= ~10 grain contacts on the cone tip (REFERENCE.md §2)
 
 
@@ -168,6 +171,12 @@ class Sand(_Section):
             k = "emin" if self.emin is None else "emax"
             raise JobError(self.key(k), f"key 'sand.{k}' is missing: needed to turn sand.relative_density "
                            f"into a porosity for the GSD {self.gsd!r} (defaults exist only for {GSD_BUILTIN!r})")
+        n, (lo, hi) = self.target_porosity, POROSITY_RANGE
+        if not lo < n < hi:
+            k = "porosity" if self.porosity is not None else "relative_density"
+            shown = self.porosity if self.porosity is not None else self.relative_density
+            raise _bad(self.key(k), shown, f"a target porosity of {n:.4g}: sphere packings lie between about 0.35 "
+                       f"(dense) and 0.5 (loose), and the specimen generator takes ({lo:g}, {hi:g}) only")
 
     @property
     def target_porosity(self) -> float:
@@ -498,6 +507,14 @@ class Job:
             ms.check_feasible(gsd, rc, min_particles_across=need, chamber_radius=self.chamber.radius)
         except ValueError as exc:
             raise JobError("zones", f"key 'zones': {exc}") from None
+        # lateral rings: each at least as tall as the largest grain against it (thinner rings hold no grain
+        # of their own, and every ring is one more wall in every step)
+        dmax_out = gsd.dmax * ms.zones[-1].factor
+        ring_height = self.chamber.height / self.boundary.rings
+        if ring_height < dmax_out:
+            raise _bad("boundary.rings", self.boundary.rings, f"rings {ring_height:.4g} m tall are thinner than the "
+                       f"largest grain of the outer zone ({dmax_out:.4g} m): at most "
+                       f"{int(self.chamber.height // dmax_out)} rings for chamber.height = {self.chamber.height:g} m")
         # sectors: the zones must hold at least a grain across the sector's narrowest annulus arc (always true
         # for 90 deg and more when the radial check passes), nothing to add.
         # penetration depth

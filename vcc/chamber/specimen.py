@@ -22,6 +22,7 @@ import numpy as np
 
 from scaling import MultiScaleZones, porosity_by_zone, sample_specimen_radii
 
+from vcc.chamber.job import POROSITY_RANGE
 from vcc.engine.contact import ContactModel
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
@@ -47,9 +48,10 @@ class SpecimenSpec:
             v = getattr(self, name)
             if not (isinstance(v, (int, float)) and v > 0):
                 raise ValueError(f"SpecimenSpec.{name} = {v!r} is not allowed: must be > 0")
-        if not 0.2 < self.porosity < 0.6:
+        lo, hi = POROSITY_RANGE
+        if not lo < self.porosity < hi:
             raise ValueError(f"SpecimenSpec.porosity = {self.porosity!r} is not allowed: sphere packings lie "
-                             "between about 0.35 (dense) and 0.5 (loose); use a value in (0.2, 0.6)")
+                             f"between about 0.35 (dense) and 0.5 (loose); use a value in ({lo:g}, {hi:g})")
         if self.sector not in (360.0, 180.0, 90.0, 360, 180, 90):
             raise ValueError(f"SpecimenSpec.sector = {self.sector!r} is not allowed: one of 360, 180, 90 [deg]")
 

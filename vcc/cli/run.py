@@ -2,11 +2,13 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from domain import make_domain
 
+from vcc.chamber import estimate
 from vcc.chamber.run import run_job
-from vcc.cli.common import chamber_job_or_error, positive_int
+from vcc.cli.common import chamber_job_or_error, error, positive_int
 from vcc.io.progress import ProgressBar
 from vcc.tools import demo
 
@@ -36,6 +38,13 @@ def main(argv=None) -> int:
         return 2
     domain = make_domain(None)
     lead = domain.rank == 0
+    try:   # what the run would refuse on the way (vcc check's checks), refused before any step
+        est = estimate.estimate(job, ranks=domain.size)
+    except ValueError as exc:
+        return error("run", exc) if lead else 2
+    long = estimate.long_job_warning(est.seconds, est.ranks, est.rate)
+    if lead and long:
+        print(f"vcc run: warning: {long}", file=sys.stderr)
     bar = ProgressBar(enabled=lead and not args.quiet)
     summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures)
     bar.close()
