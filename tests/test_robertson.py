@@ -356,3 +356,170 @@ def test_cli_rejects_other_suffixes(tmp_path, capsys):
     bad.write_text("Depth (m),qc (MPa),fs (MPa),u2 (MPa)\n0.1,x,0.01,0\n")
     assert robertson_cli.main([str(bad), "--out", str(tmp_path)]) == 2
     assert "line 2" in capsys.readouterr().err
+
+
+# ======================================================================= field CPT headers (issue #17 item 12)
+FIELD_ROWS = [(0.5, 5.0, 0.05, 0.01), (1.0, 6.0, 0.06, 0.02), (1.5, 7.0, 0.07, 0.03)]
+
+
+def _field(tmp_path, header, rows, name="f.csv", gwl="GWL:,0.5,m\n"):
+    p = tmp_path / name
+    p.write_text(gwl + header + "\n" + "".join(",".join(f"{v:g}" for v in row) + "\n" for row in rows))
+    return p
+
+
+def test_field_columns_are_read_by_name_and_unit(tmp_path):
+    ref = r.read_cpt_csv(_field(tmp_path, "Depth (m),qc (MPa),fs (MPa),u2 (MPa)", FIELD_ROWS, "a.csv"))
+    # the same data with qc and fs swapped and in other units: the same numbers in SI
+    rows = [(100 * z, 1e3 * fs, qc, 1e3 * u) for z, qc, fs, u in FIELD_ROWS]
+    other = r.read_cpt_csv(_field(tmp_path, "Depth (cm),fs (kPa),qc (MPa),u2 (kPa)", rows, "b.csv"))
+    for k in ("depth", "qc", "fs", "u2"):
+        np.testing.assert_allclose(other[k], ref[k], rtol=1e-12)
+    np.testing.assert_allclose(ref["qc"], [5e6, 6e6, 7e6])
+    np.testing.assert_allclose(ref["fs"], [5e4, 6e4, 7e4])
+
+
+@pytest.mark.parametrize("header, col, words", [
+    ("Depth (ft),qc (MPa),fs (MPa),u2 (MPa)", 1, "ft"),
+    ("Depth (m),qc (tsf),fs (MPa),u2 (MPa)", 2, "tsf"),
+    ("Depth (m),qc (MPa),fs (m),u2 (MPa)", 3, "pressure"),
+    ("Depth (m),foo (MPa),fs (MPa),u2 (MPa)", 2, "foo"),
+    ("Depth (m),qc,fs (MPa),u2 (MPa)", 2, "unit"),
+    ("Depth (m),qc (MPa),fs (MPa),qc (MPa)", 4, "twice"),
+])
+def test_field_headers_it_cannot_read_are_refused_naming_the_column(tmp_path, header, col, words):
+    with pytest.raises(ValueError) as e:
+        r.read_cpt_csv(_field(tmp_path, header, FIELD_ROWS))
+    msg = str(e.value)
+    assert f"line 2, column {col}" in msg and words in msg, msg
+
+
+def test_a_field_file_without_qc_is_refused(tmp_path):
+    with pytest.raises(ValueError, match="qc"):
+        r.read_cpt_csv(_field(tmp_path, "Depth (m),fs (MPa),u2 (MPa)", [(0.5, 0.05, 0.0)]))
+
+
+# ======================================================================= impossible data (issue #17 item 13)
+@pytest.mark.parametrize("row, col, value", [
+    ((1.0, 0.0, 0.06, 0.02), 2, "0"),          # qc = 0
+    ((1.0, -6.0, 0.06, 0.02), 2, "-6"),        # qc < 0
+    ((1.0, 2500.0, 0.06, 0.02), 2, "2500"),    # qc 2,500 MPa
+    ((1.0, 6.0, -0.06, 0.02), 3, "-0.06"),     # fs < 0
+    ((1.0, 6.0, 0.06, -50.0), 4, "-50"),       # u2 -50 MPa: water cavitates at -0.1 MPa
+])
+def test_physically_impossible_values_are_refused_naming_line_column_value(tmp_path, row, col, value):
+    rows = [FIELD_ROWS[0], row, FIELD_ROWS[2]]
+    with pytest.raises(ValueError) as e:
+        r.read_cpt_csv(_field(tmp_path, "Depth (m),qc (MPa),fs (MPa),u2 (MPa)", rows))
+    msg = str(e.value)
+    assert f"line 4, column {col}" in msg and value in msg, msg
+
+
+def test_negative_depth_and_water_table_above_ground_are_refused(tmp_path):
+    rows = [(-0.5, 5.0, 0.05, 0.0)] + FIELD_ROWS[1:]
+    with pytest.raises(ValueError, match=r"line 3, column 1.*-0\.5"):
+        r.read_cpt_csv(_field(tmp_path, "Depth (m),qc (MPa),fs (MPa),u2 (MPa)", rows))
+    with pytest.raises(ValueError, match=r"line 1.*-1.*above the ground"):
+        r.read_cpt_csv(_field(tmp_path, "Depth (m),qc (MPa),fs (MPa),u2 (MPa)", FIELD_ROWS, gwl="GWL:,-1.0,m\n"))
+    d = r.read_cpt_csv(_field(tmp_path, "Depth (m),qc (MPa),fs (MPa),u2 (MPa)", FIELD_ROWS))
+    with pytest.raises(ValueError, match="water_depth"):
+        r.classify_cpt(d, water_depth=-1.0)
+
+
+@pytest.mark.parametrize("kw, words", [
+    (dict(unit_weight=-5.0), "unit_weight"), (dict(unit_weight=0.0), "unit_weight"),
+    (dict(unit_weight=18.0), r"in kN/m\^3"), (dict(a_net=7.0), "a_net"), (dict(a_net=0.0), "a_net"),
+    (dict(cn_max=0.5), "cn_max"),
+])
+def test_impossible_parameters_are_refused(kw, words):
+    d = r.read_cpt_csv(FIELD_CPT)
+    with pytest.raises(ValueError, match=words):
+        r.classify_cpt(d, **kw)
+
+
+@pytest.mark.parametrize("args, flag", [(["--unit-weight", "-5"], "--unit-weight"),
+                                        (["--unit-weight", "0"], "--unit-weight"),
+                                        (["--a-net", "7"], "--a-net"), (["--water-depth", "-2"], "--water-depth"),
+                                        (["--cn-max", "0.5"], "--cn-max")])
+def test_cli_refuses_impossible_options(tmp_path, capsys, args, flag):
+    assert robertson_cli.main([str(FIELD_CPT), "--out", str(tmp_path), *args]) == 2
+    err = capsys.readouterr().err
+    assert flag in err, err
+    assert not list(tmp_path.iterdir())          # refused before any work
+
+
+# ======================================================================= the CN cap (issue #17 item 17)
+def _robertson_2009_by_hand(qt, fs, sv, se, cn_max, pa=100e3):
+    """An independent scalar implementation of Robertson (2009) with CN = (pa/s'v0)^n <= cn_max (Robertson &
+    Wride 1998): iterate n from 1 until it moves by < 1e-6."""
+    import math
+    qnet = qt - sv
+    fr = 100.0 * fs / qnet
+    n = 1.0
+    for _ in range(500):
+        cn = min((pa / se) ** n, cn_max)
+        q = qnet / pa * cn
+        ic = math.sqrt((3.47 - math.log10(q)) ** 2 + (math.log10(fr) + 1.22) ** 2)
+        n_new = min(0.381 * ic + 0.05 * se / pa - 0.15, 1.0)
+        if abs(n_new - n) < 1e-6:
+            n = n_new
+            break
+        n = n_new
+    cn = min((pa / se) ** n, cn_max)
+    q = qnet / pa * cn
+    return q, math.sqrt((3.47 - math.log10(q)) ** 2 + (math.log10(fr) + 1.22) ** 2), n, cn
+
+
+@pytest.mark.parametrize("cn_max", [1.7, float("inf")])
+def test_cn_cap_against_an_independent_computation(cn_max):
+    d = r.read_cpt_csv(FIELD_CPT)
+    res = r.classify_cpt(d, unit_weight=18e3, cn_max=cn_max)
+    assert res["cn_max"] == cn_max
+    ok = np.flatnonzero(np.isfinite(res["Ic"]))
+    assert ok.size > 2000
+    for i in ok[::7]:
+        q, ic, n, cn = _robertson_2009_by_hand(res["qt"][i], res["fs"][i], res["sigma_v0"][i],
+                                               res["sigma_v0_eff"][i], cn_max)
+        assert res["Qtn"][i] == pytest.approx(q, rel=2e-3), i
+        assert res["Ic"][i] == pytest.approx(ic, abs=2e-3), i
+        assert res["CN"][i] == pytest.approx(cn, rel=2e-3), i
+        assert res["n"][i] == pytest.approx(n, abs=2e-3), i
+
+
+def test_the_cap_matters_on_the_shallow_field_cpt_and_is_reported():
+    d = r.read_cpt_csv(FIELD_CPT)
+    capped = r.classify_cpt(d, unit_weight=18e3)                       # the default: 1.7
+    free = r.classify_cpt(d, unit_weight=18e3, cn_max=float("inf"))
+    assert capped["cn_max"] == 1.7
+    hit = np.isfinite(free["CN"]) & (free["CN"] > 1.7)
+    assert 0.05 < hit.mean() < 0.5                       # the shallow rows (17 % of the shared CPT)
+    assert np.all(capped["CN"][np.isfinite(capped["CN"])] <= 1.7 + 1e-12)
+    assert np.nanmax(np.abs(capped["Ic"] - free["Ic"])) > 0.5
+    same = ~hit & np.isfinite(free["Ic"])     # (the iteration may pass through the cap on its way: 1e-3 in n)
+    np.testing.assert_allclose(capped["Ic"][same], free["Ic"][same], atol=1e-3)
+    assert "CN capped at 1.7" in r.summary(capped) and "Robertson & Wride 1998" in r.summary(capped)
+    assert "no cap" in r.summary(free)
+
+
+def test_cli_reports_the_cap(tmp_path, capsys):
+    assert robertson_cli.main([str(FIELD_CPT), "--out", str(tmp_path)]) == 0
+    assert "CN capped at 1.7" in capsys.readouterr().out
+    assert robertson_cli.main([str(FIELD_CPT), "--out", str(tmp_path / "b"), "--cn-max", "inf"]) == 0
+    assert "no cap" in capsys.readouterr().out
+
+
+# ======================================================================= messages, not tracebacks (issue #17 item 15)
+def test_cli_out_pointing_at_a_file_is_refused(tmp_path, capsys):
+    f = tmp_path / "afile"
+    f.write_text("x")
+    assert robertson_cli.main([str(FIELD_CPT), "--out", str(f)]) == 2
+    err = capsys.readouterr().err
+    assert str(f) in err and "not a folder" in err
+
+
+def test_cli_non_utf8_cpt_is_refused_naming_the_file(tmp_path, capsys):
+    f = tmp_path / "latin1.csv"
+    f.write_bytes("GWL:,0.5,m\nDepth (m),qc (MPa),fs (MPa),u2 (MPa)\n0.5,5,0.05,0 \xb0\n".encode("latin-1"))
+    assert robertson_cli.main([str(f), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert str(f) in err and "UTF-8" in err

@@ -10,7 +10,8 @@ Formulas (``../shared/REFERENCE.md`` §4):
 
 * ``Qt = (qt − σv0)/σ'v0``, ``Fr = 100·fs/(qt − σv0)`` [%], ``Rf = 100·fs/qt`` [%].
 * Robertson & Wride (1998): ``Ic = √((3.47 − log10 Q)² + (log10 Fr + 1.22)²)``.
-* Robertson (2009): ``Qtn = ((qt − σv0)/pa)·(pa/σ'v0)^n``,
+* Robertson (2009): ``Qtn = ((qt − σv0)/pa)·CN``, ``CN = (pa/σ'v0)^n`` capped at ``cn_max`` (default
+  ``CN_MAX`` = 1.7, Robertson & Wride 1998; ``inf``: no cap),
   ``n = 0.381·Ic + 0.05·(σ'v0/pa) − 0.15``, n ≤ 1, Ic from Qtn, iterated (start n = 1)
   until n changes by less than 1e-3.
 * Robertson (2010): ``Isbt = √((3.47 − log10(qt/pa))² + (log10 Rf + 1.22)²)``.
@@ -24,14 +25,23 @@ Zone 0 everywhere means "not classifiable" (qt ≤ σv0, fs ≤ 0, σ'v0 ≤ 0, 
 from __future__ import annotations
 
 import csv
+import io
 import math
 from pathlib import Path
 
 import numpy as np
 
+from vcc.io import csvmeta
+
 __all__ = [
     "PA",
     "GAMMA_W",
+    "CN_MAX",
+    "QC_MAX",
+    "FS_MAX",
+    "U2_MIN",
+    "UNIT_WEIGHT_RANGE",
+    "check_parameter",
     "IC_EDGES",
     "ZONES_1990",
     "ZONES_1986",
@@ -55,6 +65,15 @@ __all__ = [
 
 PA = 100.0e3  # [Pa] reference ("atmospheric") pressure, Robertson (2009): 100 kPa
 GAMMA_W = 9.81e3  # [N/m³] unit weight of water
+# the usual cap of the stress normalisation CN = (pa/σ'v0)^n of Qtn (Robertson & Wride 1998): near the surface
+# σ'v0 -> 0 and CN -> infinity
+CN_MAX = 1.7
+
+# what a CPT can physically measure; data outside are refused naming line, column and value
+QC_MAX = 200.0e6     # [Pa] beyond any cone's rated capacity (field cones: ~100-150 MPa)
+FS_MAX = 20.0e6      # [Pa] sleeve friction: a tenth of QC_MAX, far above any soil's
+U2_MIN = -101.325e3  # [Pa] below -1 atm (gauge) the pore water cavitates: no reading can go lower
+UNIT_WEIGHT_RANGE = (1.0e3, 30.0e3)   # [N/m³] no soil is lighter or heavier (quartz grains weigh 26 kN/m³)
 
 # Ic band edges of the normalised chart (REFERENCE §4): < 1.31 → 7, [1.31, 2.05) → 6,
 # [2.05, 2.60) → 5, [2.60, 2.95) → 4, [2.95, 3.60) → 3, ≥ 3.60 → 2 (lower edge inclusive).
@@ -110,7 +129,7 @@ def ic_from(q, fr):
     return np.sqrt((3.47 - lq) ** 2 + (lf + 1.22) ** 2)
 
 
-def normalise(qt, fs, sigma_v0, sigma_v0_eff, pa=PA, tol=1e-3, max_iter=100):
+def normalise(qt, fs, sigma_v0, sigma_v0_eff, pa=PA, tol=1e-3, max_iter=100, cn_max=CN_MAX):
     """Normalised CPT parameters, vectorised over arrays (broadcasting).
 
     qt: np.ndarray            # [Pa] corrected cone resistance
@@ -120,6 +139,7 @@ def normalise(qt, fs, sigma_v0, sigma_v0_eff, pa=PA, tol=1e-3, max_iter=100):
     pa: float                 # [Pa] reference pressure, default 100 kPa (Robertson 2009)
     tol: float                # [-] stop when the stress exponent n changes by less than this
     max_iter: int             # iteration cap (the iteration converges in < 10 steps normally)
+    cn_max: float             # [-] cap of CN = (pa/σ'v0)^n (Robertson & Wride 1998: 1.7); inf: no cap
 
     Returns a dict of arrays (the broadcast shape):
 
@@ -128,7 +148,8 @@ def normalise(qt, fs, sigma_v0, sigma_v0_eff, pa=PA, tol=1e-3, max_iter=100):
     * ``Rf``   [%]  100·fs/qt
     * ``Ic_Qt`` [-] Robertson & Wride (1998) Ic evaluated with Qt (n = 1, no iteration)
     * ``n``    [-]  Robertson (2009) stress exponent, converged, n ≤ 1
-    * ``Qtn``  [-]  ((qt − σv0)/pa)·(pa/σ'v0)^n
+    * ``CN``   [-]  min((pa/σ'v0)^n, cn_max), the stress normalisation of Qtn
+    * ``Qtn``  [-]  ((qt − σv0)/pa)·CN
     * ``Ic``   [-]  Ic evaluated with Qtn and the converged n (the one used for zones)
     * ``converged`` bool: False where the iteration hit ``max_iter`` or the input is invalid
 
@@ -151,7 +172,7 @@ def normalise(qt, fs, sigma_v0, sigma_v0_eff, pa=PA, tol=1e-3, max_iter=100):
     Qtn = np.full_like(Qt, np.nan)
     Ic = np.full_like(Qt, np.nan)
     for _ in range(max_iter):
-        Qtn_k = (qn_safe / pa) * (pa / se_safe) ** n
+        Qtn_k = (qn_safe / pa) * np.minimum((pa / se_safe) ** n, cn_max)
         Ic_k = ic_from(Qtn_k, np.where(valid, Fr, 1.0))
         n_new = np.minimum(0.381 * Ic_k + 0.05 * (se_safe / pa) - 0.15, 1.0)
         done = np.abs(n_new - n) < tol
@@ -163,7 +184,8 @@ def normalise(qt, fs, sigma_v0, sigma_v0_eff, pa=PA, tol=1e-3, max_iter=100):
         if conv.all():
             break
     # final consistent evaluation with the converged n
-    Qtn = np.where(valid, (qn_safe / pa) * (pa / se_safe) ** n, np.nan)
+    CN = np.where(valid, np.minimum((pa / se_safe) ** n, cn_max), np.nan)
+    Qtn = np.where(valid, (qn_safe / pa) * CN, np.nan)
     Ic = np.where(valid, ic_from(Qtn, np.where(valid, Fr, 1.0)), np.nan)
     n = np.where(valid, n, np.nan)
     converged = conv & valid
@@ -173,6 +195,7 @@ def normalise(qt, fs, sigma_v0, sigma_v0_eff, pa=PA, tol=1e-3, max_iter=100):
         "Rf": Rf,
         "Ic_Qt": Ic_Qt,
         "n": n,
+        "CN": CN,
         "Qtn": Qtn,
         "Ic": Ic,
         "converged": converged,
@@ -370,6 +393,39 @@ def zone_1986(qt, Rf):
 
 
 # =========================================================================== full classification
+def check_parameter(name: str, value):
+    """``value`` if it is a possible ``unit_weight`` [N/m³] (a number or an array), ``a_net`` [-],
+    ``water_depth`` [m] or ``cn_max`` [-]; ValueError naming the parameter, the value and what is allowed."""
+    if name == "unit_weight":
+        g = np.asarray(value, dtype=float)
+        lo, hi = UNIT_WEIGHT_RANGE
+        bad = ~np.isfinite(g) | (g <= 0) | (g > hi) | (g < lo)
+        if np.any(bad):
+            v = float(g.ravel()[np.flatnonzero(bad.ravel())[0]])
+            hint = (f" (is it in kN/m^3? {v:g} kN/m^3 is {v * 1e3:g} N/m^3)" if 0 < v < lo else "")
+            raise ValueError(f"unit_weight = {v:g} N/m^3 is not allowed: a soil's total unit weight lies in "
+                             f"[{lo:g}, {hi:g}] N/m^3{hint}")
+        return value
+    v = value
+    if not isinstance(v, (int, float, np.integer, np.floating)) or isinstance(v, bool) or math.isnan(v):
+        raise ValueError(f"{name} = {v!r} is not allowed: expected a number")
+    if name == "a_net":
+        if not 0.0 < v <= 1.0:
+            raise ValueError(f"a_net = {v:g} is not allowed: the cone's net area ratio is a fraction in (0, 1] "
+                             "(0.55-0.9 for standard cones)")
+    elif name == "water_depth":
+        if not (math.isfinite(v) and v >= 0.0):
+            raise ValueError(f"water_depth = {v:g} m is not allowed: the ground-water level is a depth >= 0 below "
+                             "the ground (a water table above the ground is not a CPT's case)")
+    elif name == "cn_max":
+        if not v >= 1.0:
+            raise ValueError(f"cn_max = {v:g} is not allowed: the cap of CN = (pa/s'v0)^n is >= 1 (Robertson & "
+                             "Wride 1998: 1.7; inf for no cap)")
+    else:
+        raise ValueError(f"check_parameter: unknown parameter {name!r}")
+    return float(v)
+
+
 def _vertical_stress(depth, unit_weight):
     """σv0 by integrating γ over depth from the ground surface (trapezoid rule, γ of the
     first point taken constant from the surface to the first depth)."""
@@ -396,6 +452,7 @@ def classify_arrays(
     water_depth=None,
     gamma_w=GAMMA_W,
     pa=PA,
+    cn_max=CN_MAX,
 ):
     """Classify a CPT given as arrays.  Returns a dict of 1-D numpy arrays (Pa, %, -).
 
@@ -413,13 +470,20 @@ def classify_arrays(
                                     #     (u0 = 0).  Hydrostatic u0 = γw·max(z − zw, 0).
     gamma_w: float                  # [N/m³] unit weight of water
     pa: float                       # [Pa] reference pressure (100 kPa)
+    cn_max: float                   # [-] cap of CN = (pa/σ'v0)^n (1.7, Robertson & Wride 1998; inf: none)
 
     Give either ``unit_weight`` or both ``sigma_v0`` and ``sigma_v0_eff``.
 
     Keys: depth [m], qc [Pa] (NaN where u2 is None), u2 [Pa] (NaN where None), qt, fs,
-    Rf [%], u0, sigma_v0, sigma_v0_eff [Pa], Qt, Fr [%], Ic_Qt, n, Qtn, Ic, Isbt,
-    zone_1990 (1–9), zone_1986 (1–12), zone_sbt2010 (2–7); 0 = not classified.
+    Rf [%], u0, sigma_v0, sigma_v0_eff [Pa], Qt, Fr [%], Ic_Qt, n, CN, Qtn, Ic, Isbt,
+    zone_1990 (1–9), zone_1986 (1–12), zone_sbt2010 (2–7); 0 = not classified; cn_max (the cap used).
     """
+    check_parameter("a_net", a_net)
+    check_parameter("cn_max", cn_max)
+    if water_depth is not None:
+        check_parameter("water_depth", water_depth)
+    if unit_weight is not None:
+        check_parameter("unit_weight", unit_weight)
     z = _arr(depth).ravel()
     q = _arr(qt).ravel()
     f = _arr(fs).ravel()
@@ -456,7 +520,7 @@ def classify_arrays(
     else:
         raise ValueError("give unit_weight [N/m^3] or sigma_v0 and sigma_v0_eff [Pa]")
 
-    nrm = normalise(q, f, sv, se, pa=pa)
+    nrm = normalise(q, f, sv, se, pa=pa, cn_max=cn_max)
     with np.errstate(divide="ignore", invalid="ignore"):
         rf = np.where(q > 0, 100.0 * f / q, np.nan)
     out = {
@@ -473,23 +537,26 @@ def classify_arrays(
         "Fr": nrm["Fr"],
         "Ic_Qt": nrm["Ic_Qt"],
         "n": nrm["n"],
+        "CN": nrm["CN"],
         "Qtn": nrm["Qtn"],
         "Ic": nrm["Ic"],
         "Isbt": isbt(q, rf, pa),
         "zone_1990": zone_normalised(nrm["Qtn"], nrm["Fr"], nrm["Ic"]),
         "zone_1986": zone_1986(q, rf),
         "zone_sbt2010": zone_sbt2010(q, rf, pa),
+        "cn_max": float(cn_max),
     }
     return out
 
 
-def classify_cpt(data, unit_weight=18.0e3, water_depth=None, a_net=0.8, pa=PA):
+def classify_cpt(data, unit_weight=18.0e3, water_depth=None, a_net=0.8, pa=PA, cn_max=CN_MAX):
     """Classify the dict returned by :func:`read_cpt_csv`.
 
     data: dict                 # from read_cpt_csv
     unit_weight: float         # [N/m³] used where the file has no unit weights
     water_depth: float | None  # [m] overrides the file's ground-water level if given
     a_net: float               # [-] net area ratio, used when the file gives qc and u2
+    cn_max: float              # [-] cap of CN (Robertson & Wride 1998: 1.7; inf: no cap)
     """
     zw = water_depth if water_depth is not None else data.get("water_depth")
     gam = data.get("unit_weight")
@@ -497,9 +564,9 @@ def classify_cpt(data, unit_weight=18.0e3, water_depth=None, a_net=0.8, pa=PA):
         gam = unit_weight
     if data.get("qt") is not None:  # simple format: qt already corrected
         return classify_arrays(data["depth"], data["qt"], data["fs"], unit_weight=gam,
-                               water_depth=zw, pa=pa)
+                               water_depth=zw, pa=pa, a_net=a_net, cn_max=cn_max)
     return classify_arrays(data["depth"], data["qc"], data["fs"], unit_weight=gam,
-                           u2=data.get("u2"), a_net=a_net, water_depth=zw, pa=pa)
+                           u2=data.get("u2"), a_net=a_net, water_depth=zw, pa=pa, cn_max=cn_max)
 
 
 # =========================================================================== file I/O
@@ -520,26 +587,80 @@ def _num(text, path, lineno, col, name):
     return v
 
 
+# the columns of a field CPT file: name -> dimension of its unit
+FIELD_COLUMNS = {"depth": "length", "qc": "pressure", "qt": "pressure", "fs": "pressure", "u2": "pressure"}
+
+
+def _field_header(cells, path, lineno):
+    """[(name, SI factor)] of a field CPT header ('Depth (m),qc (MPa),fs (kPa),u2 (MPa)', any order)."""
+    while cells and cells[-1] == "":
+        cells = cells[:-1]
+    cols = []
+    for j, cell in enumerate(cells):
+        where = f"{path}: line {lineno}, column {j + 1} ({cell!r})"
+        name, unit = csvmeta.split_header(cell)
+        if name not in FIELD_COLUMNS:
+            raise ValueError(f"{where}: cannot read this column: known columns are {', '.join(FIELD_COLUMNS)}, each "
+                             "with its unit in brackets or parentheses, e.g. 'qc (MPa)'")
+        if name in (c for c, _ in cols):
+            raise ValueError(f"{where}: column {name!r} given twice")
+        if unit is None:
+            raise ValueError(f"{where}: no unit: write the column as e.g. '{name} "
+                             f"({'m' if name == 'depth' else 'MPa'})'")
+        try:
+            factor = csvmeta.unit_factor(unit, FIELD_COLUMNS[name])
+        except ValueError as exc:
+            raise ValueError(f"{where}: {exc}") from None
+        cols.append((name, factor))
+    names = [c for c, _ in cols]
+    missing = [c for c in ("depth", "fs") if c not in names]
+    if "qc" not in names and "qt" not in names:
+        missing.append("qc (or the corrected qt)")
+    if missing:
+        raise ValueError(f"{path}: line {lineno}: the header has no column {' and no '.join(missing)} "
+                         f"(columns: {', '.join(cells)})")
+    if "qc" in names and "qt" in names:
+        raise ValueError(f"{path}: line {lineno}: give qc (measured, corrected here with u2) or qt, not both")
+    return cols
+
+
+def _check_range(values, raw, lines, col, path, name, what, lo=None, hi=None, lo_open=False):
+    """ValueError at the first value outside [lo, hi] (or (lo, hi] with lo_open), naming line, column and the
+    value as the file writes it."""
+    v = np.asarray(values)
+    bad = np.zeros(v.shape, bool)
+    if lo is not None:
+        bad |= (v <= lo) if lo_open else (v < lo)
+    if hi is not None:
+        bad |= v > hi
+    bad &= ~np.isnan(v)
+    if np.any(bad):
+        k = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{path}: line {lines[k]}, column {col} ({name}): {raw[k]:g} is not possible: {what}")
+
+
 def read_cpt_csv(path):
     """Read a CPT from CSV.  Two formats are recognised by their header row:
 
     1. **Field format** (``../shared/data/field_cpt_standard_1.csv``, liquepy style):
        optional metadata rows above the header (``key:,value,...``; a key containing
-       "GWL" gives the ground-water depth in m), then the header
-       ``Depth (m),qc (MPa),fs (MPa),u2 (MPa)`` and numeric rows.  qc is the *measured*
-       cone resistance (to be corrected with u2).
+       "GWL" gives the ground-water depth in m), then a header naming the columns with their units,
+       ``Depth (m),qc (MPa),fs (MPa),u2 (MPa)`` -- any order, any unit of the right dimension
+       (``cm``, ``kPa``, ``[MPa]``...; ``FIELD_COLUMNS``), ``qt`` instead of ``qc`` when corrected -- and numeric
+       rows. qc is the *measured* cone resistance (to be corrected with u2).
     2. **Simple format**: lines starting with ``#`` are comments; header exactly
        ``depth_m,qt_MPa,fs_MPa,u2_MPa,unit_weight_kN_m3``; qt is already corrected; u2 may be
        left empty (NaN); unit_weight either filled on every row or empty on every row.
 
     Returns a dict with depth [m], qc [Pa] or None, qt [Pa] or None, fs [Pa], u2 [Pa] or
     None, unit_weight [N/m³] or None, water_depth [m] or None, metadata (dict of str),
-    format ("field" | "simple").  Raises ValueError naming the line and column of bad data.
+    format ("field" | "simple").  Raises ValueError naming the line and column of bad data: a header it
+    cannot read, a non-number, and what no CPT measures (depth < 0, qc <= 0 or > QC_MAX, fs < 0 or > FS_MAX,
+    u2 < U2_MIN, a water table above the ground).
     """
     path = Path(path)
-    with open(path, newline="", encoding="utf-8-sig") as fh:
-        rows = list(csv.reader(fh))
-    meta = {}
+    rows = list(csv.reader(io.StringIO(csvmeta.read_text(path))))
+    meta, meta_line = {}, {}
     header_at = None
     fmt = None
     for i, row in enumerate(rows):
@@ -552,11 +673,12 @@ def read_cpt_csv(path):
         if tuple(low[: len(SIMPLE_HEADER)]) == tuple(h.lower() for h in SIMPLE_HEADER):
             header_at, fmt = i, "simple"
             break
-        if low[0].startswith(FIELD_HEADER_PREFIX) and len(cells) >= 4:
+        if low[0].startswith(FIELD_HEADER_PREFIX):
             header_at, fmt = i, "field"
             break
         if cells[0].endswith(":"):
             meta[cells[0][:-1].strip()] = ",".join(c for c in cells[1:] if c)
+            meta_line[cells[0][:-1].strip()] = i + 1
             continue
         raise ValueError(
             f"{path}: line {i + 1}, column 1: expected metadata 'key:,value', a comment or a "
@@ -574,11 +696,19 @@ def read_cpt_csv(path):
                 water_depth = float(first)
             except ValueError:
                 raise ValueError(f"{path}: metadata {k!r}: cannot read {first!r} as a depth in m") from None
+            if not (math.isfinite(water_depth) and water_depth >= 0.0):
+                raise ValueError(f"{path}: line {meta_line[k]}, column 2: ground-water level {k!r} = {first} m is "
+                                 "above the ground: a depth >= 0 below the ground level is needed")
 
     names = [c.strip() for c in rows[header_at]]
-    ncol = 5 if fmt == "simple" else 4
-    cols = [[] for _ in range(ncol)]
+    if fmt == "simple":
+        cols = [("depth", 1.0), ("qt", 1.0e6), ("fs", 1.0e6), ("u2", 1.0e6), ("unit_weight", 1.0e3)]
+    else:
+        cols = _field_header(names, path, header_at + 1)
+    ncol = len(cols)
+    raw = [[] for _ in range(ncol)]
     gamma_empty = []
+    data_lines = []
     for i in range(header_at + 1, len(rows)):
         lineno = i + 1
         cells = [c.strip() for c in rows[i]]
@@ -592,53 +722,59 @@ def read_cpt_csv(path):
             cells += [""] * (ncol - len(cells))
         if len(cells) != ncol:
             raise ValueError(f"{path}: line {lineno}: expected {ncol} columns, got {len(cells)}")
+        data_lines.append(lineno)
         for j in range(ncol):
             if fmt == "simple" and j == 3 and cells[j] == "":
-                cols[j].append(np.nan)
+                raw[j].append(np.nan)
                 continue
             if fmt == "simple" and j == 4:
                 gamma_empty.append(cells[j] == "")
                 if cells[j] == "":
-                    cols[j].append(np.nan)
+                    raw[j].append(np.nan)
                     continue
-            cols[j].append(_num(cells[j], path, lineno, j + 1, names[j] if j < len(names) else f"col{j+1}"))
-    if not cols[0]:
+            raw[j].append(_num(cells[j], path, lineno, j + 1, names[j] if j < len(names) else f"col{j+1}"))
+    if not data_lines:
         raise ValueError(f"{path}: no data rows after the header (line {header_at + 1})")
-    data_lines = [i + 1 for i in range(header_at + 1, len(rows))
-                  if rows[i] and any(c.strip() for c in rows[i]) and not rows[i][0].strip().startswith("#")]
-    arr = [np.array(c, dtype=float) for c in cols]
-    depth = arr[0]
+    col_of = {name: j for j, (name, _) in enumerate(cols)}
+    arr = {name: np.array(raw[j], dtype=float) * f for j, (name, f) in enumerate(cols)}
+    rawa = {name: np.array(raw[j], dtype=float) for j, (name, _) in enumerate(cols)}
+
+    def check(name, what, lo=None, hi=None, lo_open=False):
+        j = col_of[name]
+        _check_range(arr[name], rawa[name], data_lines, j + 1, path, names[j], what, lo, hi, lo_open)
+
+    depth = arr["depth"]
     d = np.diff(depth)
     if np.any(d <= 0):
         k = int(np.argmax(d <= 0)) + 1
-        raise ValueError(f"{path}: line {data_lines[k]}, column 1 ({names[0]}): depth {depth[k]} "
-                         f"is not greater than the previous {depth[k - 1]}")
-    if np.any(depth < 0):
-        k = int(np.argmax(depth < 0))
-        raise ValueError(f"{path}: line {data_lines[k]}, column 1 ({names[0]}): negative depth")
-    if np.any(arr[2] < 0):
-        k = int(np.argmax(arr[2] < 0))
-        raise ValueError(f"{path}: line {data_lines[k]}, column 3 ({names[2]}): negative sleeve friction")
+        j = col_of["depth"]
+        raise ValueError(f"{path}: line {data_lines[k]}, column {j + 1} ({names[j]}): depth {rawa['depth'][k]:g} "
+                         f"is not greater than the previous {rawa['depth'][k - 1]:g}")
+    check("depth", "a depth below the ground is >= 0", lo=0.0)
+    q = "qc" if "qc" in arr else "qt"
+    check(q, f"a cone resistance is > 0 and below {QC_MAX / 1e6:g} MPa (no cone measures more)", lo=0.0,
+          hi=QC_MAX, lo_open=True)
+    check("fs", f"a sleeve friction is >= 0 and below {FS_MAX / 1e6:g} MPa", lo=0.0, hi=FS_MAX)
+    if "u2" in arr:
+        check("u2", f"a pore pressure is >= {U2_MIN / 1e3:g} kPa (the water cavitates below) and below "
+              f"{QC_MAX / 1e6:g} MPa", lo=U2_MIN, hi=QC_MAX)
 
-    mpa = 1.0e6
-    out = {"depth": depth, "fs": arr[2] * mpa, "metadata": meta, "format": fmt,
+    out = {"depth": depth, "fs": arr["fs"], "metadata": meta, "format": fmt,
            "water_depth": water_depth, "unit_weight": None, "qc": None, "qt": None, "u2": None}
     if fmt == "field":
-        out["qc"] = arr[1] * mpa
-        out["u2"] = arr[3] * mpa
+        out[q] = arr[q]
+        out["u2"] = arr.get("u2")
     else:
-        out["qt"] = arr[1] * mpa
-        out["u2"] = None if np.all(np.isnan(arr[3])) else arr[3] * mpa
+        out["qt"] = arr["qt"]
+        out["u2"] = None if np.all(np.isnan(arr["u2"])) else arr["u2"]
         if any(gamma_empty) and not all(gamma_empty):
             k = gamma_empty.index(True) if not gamma_empty[0] else gamma_empty.index(False)
             raise ValueError(f"{path}: line {data_lines[k]}, column 5 (unit_weight_kN_m3): "
                              "unit weight must be given on every row or on none")
         if not all(gamma_empty):
-            if np.any(arr[4] <= 0):
-                k = int(np.argmax(arr[4] <= 0))
-                raise ValueError(f"{path}: line {data_lines[k]}, column 5 (unit_weight_kN_m3): "
-                                 "unit weight must be > 0")
-            out["unit_weight"] = arr[4] * 1.0e3
+            lo, hi = UNIT_WEIGHT_RANGE
+            check("unit_weight", f"a soil's unit weight lies in [{lo / 1e3:g}, {hi / 1e3:g}] kN/m^3", lo=lo, hi=hi)
+            out["unit_weight"] = arr["unit_weight"]
     return out
 
 
@@ -656,6 +792,7 @@ _CSV_COLUMNS = (
     ("Fr", "Fr_pct", 1.0),
     ("Ic_Qt", "Ic_Qt", 1.0),
     ("n", "n", 1.0),
+    ("CN", "CN", 1.0),
     ("Qtn", "Qtn", 1.0),
     ("Ic", "Ic", 1.0),
     ("Isbt", "Isbt", 1.0),
@@ -800,6 +937,14 @@ def summary(result):
     lines = [f"points: {len(ic)}, classified (finite Ic): {int(fin.sum())}"]
     if fin.any():
         lines.append(f"Ic: min {np.nanmin(ic):.3f}, median {np.nanmedian(ic):.3f}, max {np.nanmax(ic):.3f}")
+    cap = result.get("cn_max")
+    if cap is not None:
+        if math.isfinite(cap):
+            cn = result.get("CN")
+            k = int(np.sum(np.isclose(cn, cap, rtol=1e-12, atol=0.0))) if cn is not None else 0
+            lines.append(f"Qtn: CN capped at {cap:g} (Robertson & Wride 1998; CN = (pa/s'v0)^n) on {k} point(s)")
+        else:
+            lines.append("Qtn: CN = (pa/s'v0)^n, no cap (cn_max = inf)")
     for key, names in (("zone_1990", ZONES_1990), ("zone_1986", ZONES_1986)):
         z = result[key]
         lines.append(f"{key}:")

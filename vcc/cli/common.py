@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 import time
 from pathlib import Path
@@ -79,3 +80,27 @@ def chamber_job_or_error(name, command: str):
     except (ValueError, OSError) as exc:
         error(command, exc)
         return None
+
+
+def output_folder(path, create: bool = True) -> Path:
+    """The output folder ``path``, created (with its parents) when ``create``; OSError with a message naming
+    it when it is a file, cannot be made or is not writable -- checked before any work, so that a run never
+    loses its results to a bad --out."""
+    p = Path(path)
+    if p.exists() and not p.is_dir():
+        raise OSError(f"--out {p}: is a file, not a folder")
+    probe = p
+    while not probe.exists():          # the first existing ancestor decides whether the folder can be made
+        if probe.parent == probe:
+            break
+        probe = probe.parent
+    if probe.exists() and not probe.is_dir():
+        raise OSError(f"--out {p}: cannot be made: {probe} is a file, not a folder")
+    if not os.access(probe, os.W_OK | os.X_OK):
+        raise OSError(f"--out {p}: cannot write in {probe} (permission denied)")
+    if create:
+        try:
+            p.mkdir(parents=True, exist_ok=True)
+        except OSError as exc:
+            raise OSError(f"--out {p}: cannot make the folder: {exc.strerror or exc}") from None
+    return p

@@ -2,15 +2,16 @@
 from __future__ import annotations
 
 import argparse
-import os
 import sys
 from pathlib import Path
 
-from vcc.analysis.robertson import classify_cpt, plot_charts, read_cpt_csv, summary, write_csv
+from vcc.analysis.robertson import CN_MAX, check_parameter, classify_cpt, plot_charts, read_cpt_csv, summary, \
+    write_csv
 from vcc.chamber.results import classify_results
+from vcc.cli.common import error, output_folder
 
 
-def _parser():
+def build_parser() -> argparse.ArgumentParser:
     p = argparse.ArgumentParser(
         prog="vcc robertson",
         description="Classify a CPT on the Robertson (1990, normalised) and Robertson et al. "
@@ -23,37 +24,46 @@ def _parser():
     p.add_argument("--water-depth", type=float, default=None,
                    help="ground-water depth [m]; default: from the file, else no water")
     p.add_argument("--a-net", type=float, default=0.8, help="cone net area ratio (default 0.8)")
+    p.add_argument("--cn-max", type=float, default=CN_MAX,
+                   help=f"cap of CN = (pa/s'v0)^n in Qtn (default {CN_MAX:g}, Robertson & Wride 1998; inf: no cap)")
     return p
 
 
 def main(argv=None):
-    """CLI: ``vcc robertson FILE.csv [--out DIR] [--unit-weight 18e3] [--water-depth m]``.
+    """CLI: ``vcc robertson FILE.csv [--out DIR] [--unit-weight 18e3] [--water-depth m] [--cn-max 1.7]``.
 
-    Returns 0 on success, 2 on a bad input file (message on stderr).
+    Returns 0 on success, 2 on a bad input file or option (message on stderr), before any output is written.
     """
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "robertson":
         argv = argv[1:]
-    args = _parser().parse_args(argv)
+    args = build_parser().parse_args(argv)
+    for flag, name in (("--unit-weight", "unit_weight"), ("--water-depth", "water_depth"), ("--a-net", "a_net"),
+                       ("--cn-max", "cn_max")):
+        value = getattr(args, name)
+        if value is not None:
+            try:
+                check_parameter(name, value)
+            except ValueError as exc:
+                return error("robertson", f"argument {flag}: {exc}")
     src = Path(args.file)
     suffix = src.suffix.lower()
     if suffix not in (".csv", ".h5", ".hdf5", ".hdf"):
-        print(f"error: {src}: unsupported file type {suffix or '(none)'!r}; expected .csv or .h5 (vcc results)", file=sys.stderr)
-        return 2
+        return error("robertson", f"{src}: unsupported file type {suffix or '(none)'!r}; expected .csv or .h5 "
+                     "(vcc results)")
     try:
+        out = output_folder(args.out, create=False)
         if suffix == ".csv":
             data = read_cpt_csv(src)
             res = classify_cpt(data, unit_weight=args.unit_weight, water_depth=args.water_depth,
-                               a_net=args.a_net)
+                               a_net=args.a_net, cn_max=args.cn_max)
         else:
             res = classify_results(src)
+        output_folder(out)
+        png = plot_charts(res, out / f"{src.stem}_robertson.png", title=src.name)
+        csv_path = write_csv(res, out / f"{src.stem}_robertson.csv")
     except (OSError, ValueError) as exc:
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    out = Path(args.out)
-    os.makedirs(out, exist_ok=True)
-    png = plot_charts(res, out / f"{src.stem}_robertson.png", title=src.name)
-    csv_path = write_csv(res, out / f"{src.stem}_robertson.csv")
+        return error("robertson", exc)
     print(summary(res))
     print(f"wrote {png}\nwrote {csv_path}")
     return 0
