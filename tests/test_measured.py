@@ -135,3 +135,40 @@ def test_triaxial_from_arrays_adds_noise_of_the_stated_size():
     assert np.std(d.q - q) == pytest.approx(1e3, rel=0.1)
     np.testing.assert_allclose(d.p - 100e3, d.q / 3, rtol=1e-12)
     assert np.std(d.volumetric_strain) == pytest.approx(1e-4, rel=0.1)
+
+
+# impossible data are refused before any work, naming line, column and value (issue #17 item 13)
+@pytest.mark.parametrize("old, new, line, col, value", [
+    ("20,21.0,", "20,-6,", 12, 2, "-6"),                 # qc < 0 (vcc diagnose simulated on it for 134 s)
+    ("20,21.0,", "20,0,", 12, 2, "0"),                   # qc = 0
+    ("20,21.0,", "20,2500,", 12, 2, "2500"),             # qc 2,500 MPa
+    ("30,22.5,110", "30,22.5,-110", 13, 3, "-110"),      # fs < 0
+    ("10,20.0,100", "-10,20.0,100", 11, 1, "-10"),       # a depth above the specimen top
+])
+def test_impossible_cpt_values_are_refused(old, new, line, col, value):
+    with pytest.raises(m.MeasuredDataError) as e:
+        m.loads_measured(CPT_TEXT.replace(old, new), source="f.csv")
+    assert (e.value.line, e.value.column) == (line, col), str(e.value)
+    assert value in str(e.value)
+
+
+def test_negative_uncertainties_are_refused():
+    text = CPT_TEXT.replace("depth [cm],qc [MPa],fs [kPa]", "depth [cm],qc [MPa],fs [kPa],qc_sd [MPa]")
+    text = text.replace("10,20.0,100\n", "10,20.0,100,1\n").replace("20,21.0,\n", "20,21.0,,-1\n")
+    text = text.replace("30,22.5,110\n", "30,22.5,110,1\n")
+    with pytest.raises(m.MeasuredDataError) as e:
+        m.loads_measured(text, source="f.csv")
+    assert (e.value.line, e.value.column) == (12, 4), str(e.value)
+    with pytest.raises(m.MeasuredDataError) as e:
+        m.loads_measured(TX_TEXT.replace("eps_a [%],q [kPa],eps_v [%]", "eps_a [%],q [kPa],eps_v [%],q_sd [kPa]")
+                         .replace("0,0,0\n", "0,0,0,-5\n").replace("1,150,0.2\n", "1,150,0.2,5\n")
+                         .replace("2,200,-0.5\n", "2,200,-0.5,5\n"), source="t.csv")
+    assert e.value.column == 4 and "-5" in str(e.value)
+
+
+def test_a_non_utf8_file_is_refused_naming_it(tmp_path):
+    f = tmp_path / "latin1.csv"
+    f.write_bytes(CPT_TEXT.replace("# a chamber CPT", "# a chamber CPT at 20 \xb0C").encode("latin-1"))
+    with pytest.raises(m.MeasuredDataError) as e:
+        m.read_measured(f)
+    assert str(f) in str(e.value) and "UTF-8" in str(e.value) and e.value.line == 1

@@ -46,6 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
+from vcc.analysis.robertson import FS_MAX, QC_MAX
 from vcc.io import csvmeta
 from vcc.io.csvmeta import CSVMetaError, MetaEntry, unit_factor
 
@@ -169,6 +170,19 @@ def _float_array(name: str, owner: str, a, n: int | None = None, allow_nan: bool
     return x
 
 
+def _within(owner: str, name: str, x: np.ndarray, what: str, lo=None, hi=None, lo_open=False) -> None:
+    """ValueError 'owner.name[i] = value: what' at the first value outside [lo, hi] ((lo, hi] with lo_open);
+    NaN (not measured) passes."""
+    bad = np.zeros(x.shape, bool)
+    if lo is not None:
+        bad |= (x <= lo) if lo_open else (x < lo)
+    if hi is not None:
+        bad |= x > hi
+    if np.any(bad):
+        i = int(np.flatnonzero(bad)[0])
+        raise ValueError(f"{owner}.{name}[{i}] = {x[i]!r}: {what}")
+
+
 @dataclass(frozen=True)
 class MeasuredCPT:
     """A CPT profile: ``depth`` [m] of the tip below the specimen top, ``qc`` [Pa], ``fs`` [Pa] (NaN where not
@@ -196,10 +210,17 @@ class MeasuredCPT:
             raise ValueError(f"{o}.depth[{i}] = {d[i]!r}: depths must increase strictly")
         object.__setattr__(self, "depth", d)
         object.__setattr__(self, "qc", _float_array("qc", o, self.qc, d.size))
+        # what no CPT measures is refused (vcc.analysis.robertson's limits)
+        _within(o, "depth", d, "a depth below the specimen top is >= 0 [m]", lo=0.0)
+        _within(o, "qc", self.qc, f"a cone resistance is > 0 and <= {QC_MAX:g} Pa", lo=0.0, hi=QC_MAX, lo_open=True)
         for k in ("fs", "qc_sd", "fs_sd"):
             v = getattr(self, k)
             if v is not None:
                 v = _float_array(k, o, v, d.size, allow_nan=True)
+                if k == "fs":
+                    _within(o, k, v, f"a sleeve friction is >= 0 and <= {FS_MAX:g} Pa", lo=0.0, hi=FS_MAX)
+                else:
+                    _within(o, k, v, "an uncertainty is >= 0 [Pa]", lo=0.0)
                 object.__setattr__(self, k, None if np.all(np.isnan(v)) else v)
         if not isinstance(self.conditions, CPTConditions):
             raise ValueError(f"{o}.conditions = {self.conditions!r}: expected a CPTConditions")
@@ -250,6 +271,7 @@ class MeasuredTriaxial:
             v = getattr(self, k)
             if v is not None:
                 v = _float_array(k, o, v, e.size, allow_nan=True)
+                _within(o, k, v, "an uncertainty is >= 0", lo=0.0)
                 object.__setattr__(self, k, None if np.all(np.isnan(v)) else v)
         for k in ("mean_rotation_band", "mean_rotation_outside", "mean_rotation_band_sd"):
             v = getattr(self, k)
@@ -377,19 +399,21 @@ def _read_table(path, text: str, expect: str | None = None):
     if not rows:
         raise MeasuredDataError(path, header_line, None, "no data rows below the header")
     arrays = {n: np.asarray(v, dtype=float) for n, v in data.items()}
-    line_of_row = [ln for ln, _ in rows]
+    line_of_row = [(ln, cells) for ln, cells in rows]
     return kind, meta, extra, arrays, line_of_row
 
 
-def _row_error(path, lines, names, arr_name, exc: ValueError):
-    """Map a dataclass error 'X.name[i] = ...' to the file line/column."""
+def _row_error(path, rows, names, arr_name, exc: ValueError):
+    """Map a dataclass error 'X.name[i] = ...' to the file line/column, with the value as the file writes it."""
     msg = str(exc)
     m = re.search(r"\.(\w+)\[(\d+)\]", msg)
     if m and m.group(1) in arr_name:
         col_name = arr_name[m.group(1)]
         i = int(m.group(2))
         col = names.index(col_name) + 1 if col_name in names else None
-        return MeasuredDataError(path, lines[i] if i < len(lines) else None, col, msg)
+        if i < len(rows) and col is not None and col <= len(rows[i][1]):
+            msg += f" (the file's value: {rows[i][1][col - 1].strip()})"
+        return MeasuredDataError(path, rows[i][0] if i < len(rows) else None, col, msg)
     return MeasuredDataError(path, None, None, msg)
 
 
