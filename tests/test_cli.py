@@ -148,3 +148,40 @@ def test_bench_under_mpi_prints_once_and_matches_serial(tiny):
         pytest.skip("domain.make_domain not available: no parallel domain to compare")
     assert out["ranks"] == 2
     assert out["state_checksum"] == serial["state_checksum"]
+
+
+# ----------------------------------------------------------------------------- messages, not tracebacks (issue #17 item 15)
+def test_a_folder_given_as_the_job_is_named(tmp_path, capsys):
+    assert cli.main(["check", str(tmp_path)]) == 2
+    err = capsys.readouterr().err
+    assert str(tmp_path) in err and "is a folder" in err
+
+
+@pytest.mark.parametrize("command", ["check", "run"])
+def test_a_non_utf8_job_file_is_named(tmp_path, capsys, command):
+    job = tmp_path / "latin1.toml"
+    job.write_bytes((REPO / "jobs" / "small_chamber.toml").read_text(encoding="utf-8")
+                    .replace("Small chamber", "Small chamber at 20 \xb0C").encode("latin-1"))
+    assert cli.main([command, str(job), "--out" if command == "run" else "--ranks", str(tmp_path / "o")
+                     if command == "run" else "1"]) == 2
+    err = capsys.readouterr().err
+    assert str(job) in err and "UTF-8" in err
+
+
+def test_a_non_utf8_triaxial_job_is_named(tmp_path, capsys):
+    job = tmp_path / "latin1.toml"
+    job.write_bytes('name = "t"\ndescription = "20 \xb0C"\n'.encode("latin-1"))
+    assert cli.main(["triaxial", str(job), "--out", str(tmp_path / "o")]) == 2
+    err = capsys.readouterr().err
+    assert str(job) in err and "UTF-8" in err
+
+
+@pytest.mark.parametrize("command", [["run"], ["consolidate"], ["triaxial", "jobs/triaxial_ticino.toml"],
+                                     ["robertson", "vcc/data/ticino_chamber_reference.csv"]])
+def test_an_impossible_out_is_a_message_before_any_work(tmp_path, capsys, command):
+    afile = tmp_path / "afile"
+    afile.write_text("x")
+    for out in (afile, afile / "sub"):
+        assert cli.main([*command, "--out", str(out)]) == 2
+        err = capsys.readouterr().err
+        assert str(afile) in err and "not a folder" in err, err

@@ -441,3 +441,28 @@ def test_null_case_with_the_real_simulator(real):
     assert d.verdict == "no significant misfit", d.summary
     assert d.p_value > REAL.alpha and d.fitted is None and d.runs == 0
     assert d.tests[0].misfit_before < 2.0
+
+
+# ====================================================================== data the simulation cannot reach (issue #17 item 14)
+CALLS = []
+
+
+def counting_double(job):
+    """cpt_double that counts its calls (a refused diagnosis must simulate nothing)."""
+    CALLS.append(job.name)
+    return cpt_double(job)
+
+
+def test_cli_refuses_measured_depths_outside_the_simulated_range_before_simulating(tmp_path, capsys):
+    base = _small_job()                                   # the cone goes to 0.12 m
+    deep = ms.MeasuredCPT(name="deep", depth=np.linspace(0.5, 0.9, 20), qc=np.full(20, 20e6),
+                          conditions=ms.CPTConditions(sigma_v=122e3, sigma_h=54e3, bc=1))
+    f = ms.write_measured(deep, tmp_path / "deep.csv")
+    jobfile = tmp_path / "job.toml"
+    jobfile.write_text(dg.toml_dumps(base.to_dict()))
+    CALLS.clear()
+    rc = diagnose_cli.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o"), "--cpt-simulator",
+                            "test_diagnose:counting_double", "--no-cache"])
+    err = capsys.readouterr().err
+    assert rc == 2 and CALLS == []
+    assert "deep" in err and "0.5" in err and "0.12" in err and "depth" in err, err

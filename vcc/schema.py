@@ -20,11 +20,13 @@ import difflib
 import json
 import math
 import re
+import tomllib
 from dataclasses import MISSING, field, fields
+from pathlib import Path
 
 from vcc.units import DIMENSIONS, JobError, _a, _bad, format_quantity, parse_quantity
 
-__all__ = ["key_meta", "setting", "Section", "section_keys", "check_number", "coerce_si", "from_toml", "to_toml",
+__all__ = ["read_toml", "key_meta", "setting", "Section", "section_keys", "check_number", "coerce_si", "from_toml", "to_toml",
            "toml_type", "unknown_key", "read_table", "missing_key", "as_written", "dumps_toml", "pretty_default",
            "schema_rows", "schema_markdown"]
 
@@ -237,6 +239,25 @@ def as_written(exc: JobError, data: dict) -> JobError:
     # the shown value ends at the first ': ' after it (values never contain ': ')
     reason = rest[rest.index(": ") + 2:]
     return type(exc)(exc.key, f"{head}{raw!r}: {reason}")
+
+
+def read_toml(path) -> dict:
+    """The parsed TOML of a job file. A folder, a file that is not UTF-8 or not TOML is an error naming the
+    file (JobError with key ''; OSError when it cannot be read at all)."""
+    p = Path(path)
+    if p.is_dir():
+        raise IsADirectoryError(f"{p}: is a folder, not a job file (give the .toml file in it)")
+    raw = p.read_bytes()
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise JobError("", f"{p}: not UTF-8 text (byte {raw[exc.start]:#04x} on line {line}): save the job file as "
+                       "UTF-8") from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise JobError("", f"{p}: not valid TOML: {exc}") from None
 
 
 # =========================================================================================================

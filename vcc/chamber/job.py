@@ -91,8 +91,8 @@ MIN_TIP_GRAINS = 10.0   # design rule of the VCC: >= ~10 grain contacts on the c
 
 from cone.measure import inertial_number
 from vcc.engine.simulation import ROTATION_MODES
-from vcc.schema import Section as _Section, as_written, dumps_toml, missing_key, read_table, schema_rows, \
-    section_keys, unknown_key, setting as _f, toml_type  # noqa: F401 (_f, _Section: the short names the sections below use)
+from vcc.schema import Section as _Section, as_written, dumps_toml, missing_key, read_table, read_toml, \
+    schema_rows, section_keys, unknown_key, setting as _f, toml_type  # noqa: F401 (_f, _Section: the short names the sections below use)
 from vcc.units import DIMENSIONS, JobError, _bad, format_quantity, parse_quantity  # noqa: F401 (re-exported)
 
 
@@ -658,11 +658,7 @@ def load_job(path) -> Job:
 
     Raises JobError (a ValueError) for invalid content, OSError when the file cannot be read."""
     p = Path(path)
-    text = p.read_text(encoding="utf-8")
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as exc:
-        raise JobError("", f"{p}: not valid TOML: {exc}") from None
+    data = read_toml(p)
     data.setdefault("name", p.stem)
     return job_from_dict(data, base_dir=p.resolve().parent)
 

@@ -3,9 +3,8 @@ from __future__ import annotations
 
 import argparse
 import json
-from pathlib import Path
 
-from vcc.cli.common import error
+from vcc.cli.common import error, output_folder
 from vcc.element.calibrate import calibrate, read_measured
 from vcc.element.triaxial import load_job
 
@@ -27,14 +26,14 @@ def main(argv=None) -> int:
     """``vcc calibrate MEASURED.csv --job JOB [--fit friction[,rolling_a,...]] [--max-runs N] [--out DIR]``."""
     args = build_parser().parse_args(argv)
     try:
+        out = output_folder(args.out, create=False)
         measured = read_measured(args.measured)
         job = load_job(args.job)
         fit = tuple(f.strip() for f in args.fit.split(",") if f.strip())
         res = calibrate(measured, job.spec, fit=fit, max_runs=args.max_runs)
     except (OSError, ValueError) as exc:
         return error("calibrate", exc)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    output_folder(out)
     stem = out / f"{job.name}_calibrated"
     res.best.to_csv(f"{stem}.csv")
     res.best.plot(f"{stem}.png")

@@ -58,6 +58,8 @@ def resolve_job_path(name) -> Path:
     path = Path(name)
     if path.is_file():
         return path
+    if path.is_dir():
+        raise OSError(f"{path}: is a folder, not a job file (give the .toml file in it)")
     for cand in (JOBS_DIR / name, JOBS_DIR / f"{name}.toml"):
         if cand.is_file():
             return cand

@@ -6,7 +6,7 @@ import argparse
 from domain import make_domain
 
 from vcc.chamber.prepare import run_consolidation
-from vcc.cli.common import chamber_job_or_error
+from vcc.cli.common import chamber_job_or_error, error, output_folder
 from vcc.io.progress import ProgressBar
 
 
@@ -25,6 +25,10 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Generate a job's specimen and consolidate it; print the consolidated state."""
     args = build_parser().parse_args(argv)
+    try:    # before any work
+        output_folder(args.out)
+    except OSError as exc:
+        return error("consolidate", exc)
     job = chamber_job_or_error(args.job, "consolidate")
     if job is None:
         return 2

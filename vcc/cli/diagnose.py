@@ -4,10 +4,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
-from pathlib import Path
 
 from vcc.analysis.measured import read_measured
-from vcc.cli.common import error
+from vcc.cli.common import error, output_folder
 from vcc.diagnose.candidates import CANDIDATES
 from vcc.diagnose.diagnosis import diagnose
 from vcc.diagnose.models import RunCache, load_model
@@ -25,6 +24,26 @@ def import_callable(spec: str):
     if not callable(obj):
         raise ValueError(f"--cpt-simulator {spec!r}: {fn} is not callable")
     return obj
+
+
+MIN_OVERLAP_POINTS = 3     # measured points inside the simulated range needed for a comparison
+
+
+def check_coverage(tests, model) -> None:
+    """ValueError for a test whose measured points the simulation does not reach (a CPT measured below the
+    job's cone.depth): it would compare nothing and read as a perfect match. Checked before any simulation."""
+    for test in tests:
+        x = model.measured_curves(test)[0]
+        x_max = model.x_max(model.params_for(test)) if hasattr(model, "x_max") else None
+        if x_max is None:
+            continue
+        inside = int(((x >= 0.0) & (x <= x_max)).sum())
+        if inside < MIN_OVERLAP_POINTS:
+            what = getattr(model, "x_name", "x")
+            unit = f" {model.x_unit}" if getattr(model, "x_unit", "-") not in ("-", "") else ""
+            raise ValueError(f"test {test.name!r}: measured {what} {float(x[0]):g}-{float(x[-1]):g}{unit}, but the "
+                             f"simulation reaches {x_max:g}{unit} only ({inside} measured point(s) inside, "
+                             f"{MIN_OVERLAP_POINTS} needed): push the cone deeper (cone.depth) or give data in range")
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -50,14 +69,15 @@ def main(argv=None) -> int:
     """``vcc diagnose MEASURED... --job JOB --out DIR``; exit 0 when done, 2 on bad input."""
     args = build_parser().parse_args(argv)
     try:
+        out = output_folder(args.out)
         tests = [read_measured(m) for m in args.measured]
         sim = import_callable(args.cpt_simulator) if args.cpt_simulator else None
         model = load_model(args.job, cpt_simulator=sim)
         settings = DiagnoseSettings(repeats=args.repeats, max_fit_runs=args.max_fit_runs, alpha=args.alpha)
         cands = args.candidates.split(",") if args.candidates else None
+        check_coverage(tests, model)
     except (ValueError, OSError, ImportError, AttributeError) as exc:
         return error("diagnose", exc)
-    out = Path(args.out)
     cache = RunCache(None if args.no_cache else out / "runs")
     try:
         diag = diagnose(tests, model, candidates=cands, fit_on=args.fit_on or 0, settings=settings, cache=cache,

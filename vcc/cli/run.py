@@ -8,7 +8,7 @@ from domain import make_domain
 
 from vcc.chamber import estimate
 from vcc.chamber.run import run_job
-from vcc.cli.common import chamber_job_or_error, error, positive_int
+from vcc.cli.common import chamber_job_or_error, error, output_folder, positive_int
 from vcc.io.progress import ProgressBar
 from vcc.tools import demo
 
@@ -30,6 +30,10 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    try:    # before any work: a run never loses its results to a bad --out
+        output_folder(args.out)
+    except OSError as exc:
+        return error("run", exc)
     if args.job in JOBS:
         demo.main(particles=args.particles, out=args.out)
         return 0

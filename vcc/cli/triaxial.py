@@ -5,10 +5,9 @@ import argparse
 import sys
 import time
 from dataclasses import replace
-from pathlib import Path
 
 from vcc.analysis.shape import ROTATION_PRESETS
-from vcc.cli.common import error
+from vcc.cli.common import error, output_folder
 from vcc.element.triaxial import load_job, plot_series, run_series, run_triaxial, series_table
 
 
@@ -31,10 +30,9 @@ def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
         job = load_job(args.job)
+        out = output_folder(args.out)
     except (OSError, ValueError) as exc:
         return error("triaxial", exc)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
 
     def progress(stage, done, total):

@@ -10,7 +10,6 @@ local strain, the shear band), :mod:`vcc.element.result` (TriaxialResult, CSV/HD
 from __future__ import annotations
 
 import difflib
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -145,10 +144,11 @@ def job_from_dict(data: dict, source: str = "<dict>") -> TriaxialJob:
 
 def load_job(path) -> TriaxialJob:
     """Read a triaxial job file (TOML; see jobs/triaxial_ticino.toml)."""
+    from vcc.schema import read_toml   # (this job loader moves to vcc.element.job, issue #11)
+    from vcc.units import JobError
     path = Path(path)
     try:
-        with open(path, "rb") as fh:
-            data = tomllib.load(fh)
-    except tomllib.TOMLDecodeError as exc:
-        raise TriaxialJobError("<file>", f"{path}: not valid TOML: {exc}") from None
+        data = read_toml(path)
+    except JobError as exc:
+        raise TriaxialJobError("<file>", str(exc)) from None
     return job_from_dict(data, source=str(path))
