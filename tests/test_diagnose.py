@@ -459,7 +459,7 @@ def test_cli_refuses_measured_depths_outside_the_simulated_range_before_simulati
                           conditions=ms.CPTConditions(sigma_v=122e3, sigma_h=54e3, bc=1))
     f = ms.write_measured(deep, tmp_path / "deep.csv")
     jobfile = tmp_path / "job.toml"
-    jobfile.write_text(dg.toml_dumps(base.to_dict()))
+    jobfile.write_text(dumps_toml(base.to_dict()))
     CALLS.clear()
     rc = diagnose_cli.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o"), "--cpt-simulator",
                             "test_diagnose:counting_double", "--no-cache"])
