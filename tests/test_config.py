@@ -422,6 +422,21 @@ def test_every_schema_key_is_read_by_some_code():
                                                            f"{sorted(set(KNOWN_UNREAD) - set(unread))}")
 
 
+
+def test_every_triaxial_job_key_sets_a_spec_field_that_code_reads():
+    from dataclasses import fields as dc_fields
+
+    from vcc.element.job import JOB_KEYS
+    from vcc.element.spec import TriaxialSpec
+
+    spec_fields = {f.name for f in dc_fields(TriaxialSpec)}
+    targets = {f"{sec}.{k}": f for sec, t in JOB_KEYS.items() for k, (f, _) in t.items() if f is not None}
+    assert set(targets.values()) <= spec_fields
+    readers = _code_reading(set(targets.values()))
+    unread = sorted(k for k, f in targets.items() if not [p for p in readers[f] if p != "vcc/element/job.py"])
+    assert unread == [], f"triaxial job keys whose spec field no code reads: {unread}"
+
+
 # ----------------------------------------------------------------------------------------------- vcc check
 def vcc(*args):
     return subprocess.run([sys.executable, "-m", "vcc.cli.main", *map(str, args)], env=ENV, capture_output=True,

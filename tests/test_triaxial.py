@@ -273,6 +273,21 @@ def test_job_errors_name_the_key(data, key, text):
     assert exc.value.key == key and key in str(exc.value) and text in str(exc.value)
 
 
+def test_job_round_trips_through_the_one_toml_writer():
+    from vcc.element.job import dumps_job, loads_job
+    from vcc.units import JobError
+
+    job = load_job("jobs/triaxial_ticino.toml")
+    again = loads_job(dumps_job(job))
+    assert again == job and again.spec == job.spec and again.series == job.series
+    assert issubclass(TriaxialJobError, JobError)        # one error family with the chamber job
+
+
+def test_a_chamber_job_given_as_a_triaxial_job_says_which_command_runs_it():
+    with pytest.raises(TriaxialJobError, match="vcc run"):
+        load_job("jobs/small_chamber.toml")
+
+
 def test_cli_runs_a_tiny_job(tmp_path, capsys):
     job = tmp_path / "tiny.toml"
     job.write_text('name = "tiny"\n[sample]\nn_particles = 200\n[test]\ninertial_number = 1e-3\n'

@@ -20,8 +20,7 @@ from vcc.chamber.job import load_job as load_chamber_job
 from vcc.diagnose.candidates import Candidate
 from vcc.element.run import run_triaxial
 from vcc.element.sample import prepare
-from vcc.element.triaxial import JOB_KEYS, job_from_dict
-from vcc.units import DIMENSIONS
+from vcc.element.job import job_dict as triaxial_job_dict, job_from_dict
 
 __all__ = ["Model", "CPTSimulator", "Observed", "OBSERVABLES", "TriaxialModel", "CPTModel", "RunCache", "load_model"]
 
@@ -249,27 +248,8 @@ class TriaxialModel:
 
     # ---------------------------------------------------------------------------------------- job file
     def job_dict(self, params, name: str, description: str) -> dict:
-        """A ``vcc triaxial`` job (vcc.element.triaxial.JOB_KEYS sections) with the values of ``params``."""
-        out = {"name": name, "description": description}
-        for sec, keys in JOB_KEYS.items():
-            tab = {}
-            for key, (fname, kind) in keys.items():
-                if fname is None or not hasattr(params, fname):
-                    continue
-                v = getattr(params, fname)
-                if v is None:
-                    continue
-                if kind in DIMENSIONS:
-                    tab[key] = f"{float(v)!r} {DIMENSIONS[kind][1]}"
-                elif kind == "int":
-                    tab[key] = int(v)
-                elif kind.startswith("number"):
-                    tab[key] = float(v)
-                else:
-                    tab[key] = v
-            if tab:
-                out[sec] = tab
-        return out
+        """A ``vcc triaxial`` job (vcc.element.job) with the values of ``params``."""
+        return triaxial_job_dict(params, name, description)
 
 
 class CPTModel:

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 from vcc.chamber.job import SCHEMA as CHAMBER_SCHEMA
+from vcc.element.job import SCHEMA as TRIAXIAL_SCHEMA
 from vcc.schema import schema_markdown
 
 JOBS_README = Path(__file__).resolve().parents[2] / "jobs" / "README.md"
@@ -17,7 +18,10 @@ JOBS_README = Path(__file__).resolve().parents[2] / "jobs" / "README.md"
 
 def tables() -> dict[str, str]:
     """{marker name: markdown table} of every job schema."""
-    return {"chamber": schema_markdown(CHAMBER_SCHEMA)}
+    return {"chamber": schema_markdown(CHAMBER_SCHEMA),
+            "triaxial": schema_markdown(TRIAXIAL_SCHEMA, top_level=(
+                ("name", "string", "file name", "job name (the output files' prefix)"),
+                ("description", "string", '""', "free text")))}
 
 
 def _block(name: str) -> re.Pattern:
