@@ -46,7 +46,7 @@ from pathlib import Path
 
 import numpy as np
 
-from vcc.analysis.robertson import FS_MAX, QC_MAX
+from vcc.analysis.cpt_file import FS_MAX, QC_MAX
 from vcc.io import csvmeta
 from vcc.io.csvmeta import CSVMetaError, MetaEntry, unit_factor
 

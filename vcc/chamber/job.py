@@ -13,7 +13,8 @@ A job file (``jobs/*.toml``) has a top-level ``name`` and ``description`` and on
     [cone]           diameter, apex_angle, kn, ks, tip_friction, sleeve_friction, sleeve_length, velocity, depth
     [run]            dt_safety, output_every, checkpoint_every, seed
 
-(``SCHEMA`` / ``schema_text()`` list every key with its kind and default.)
+(the main keys; ``SCHEMA``, ``schema_text()`` and the table of jobs/README.md, generated from them, list every key
+with its kind, default and meaning.)
 
 Units. A dimensional value is a string: a number, a space (optional) and a unit, e.g. ``"1.2 m"``,
 ``"35.6 mm"``, ``"122 kPa"``, ``"0.1 m/s"``, ``"2500 kg/m^3"``, ``"3e6 N/m"``, ``"4e8 Pa"``, ``"60 deg"``.
@@ -32,6 +33,10 @@ Every error is a ``JobError`` (a ValueError) whose message starts with the full 
 'chamber.diameter' = 1.2: missing unit, expected a length such as '1.2 m'``; ``err.key`` holds the key.
 What is legal but unlike the lab (chamber/cone ratio Rd other than 33.6, fewer than ~10 grains on the cone
 tip, ...) goes to ``Job.report.warnings``.
+
+The typed-TOML machinery (key metadata, coercion, reading, writing, the schema table) is vcc.schema's; what is left
+here (~730 lines) is one thing, the chamber job: its nine sections with their own checks, the checks of the
+sections against each other, and the embedded small chamber.
 """
 from __future__ import annotations
 
