@@ -12,6 +12,7 @@ import h5py
 import numpy as np
 
 from vcc.element.spec import TriaxialSpec
+from vcc.io import csvmeta
 
 __all__ = ["TriaxialResult", "RECORD_COLUMNS"]
 
@@ -136,35 +137,14 @@ class TriaxialResult:
     def from_csv(cls, path) -> "TriaxialResult":
         """Read back :meth:`to_csv` (per-grain fields are not in the CSV: None)."""
         path = os.fspath(path)
-        meta, header, rows = {}, None, []
-        with open(path, newline="", encoding="utf-8") as fh:
-            for lineno, line in enumerate(fh, 1):
-                s = line.strip()
-                if not s:
-                    continue
-                if s.startswith("#"):
-                    body = s[1:].strip()
-                    if " = " in body and header is None:
-                        k, v = body.split(" = ", 1)
-                        try:
-                            meta[k.strip()] = ast.literal_eval(v.strip())
-                        except (ValueError, SyntaxError):
-                            meta[k.strip()] = float(v) if v.strip() in ("nan", "inf", "-inf") else v.strip()
-                    continue
-                cells = [c.strip() for c in s.split(",")]
-                if header is None:
-                    header = cells
-                    continue
-                if len(cells) != len(header):
-                    raise ValueError(f"{path} line {lineno}: {len(cells)} values, the header has {len(header)}")
-                try:
-                    rows.append([float(c) for c in cells])
-                except ValueError:
-                    bad = next(i for i, c in enumerate(cells) if not _floatable(c))
-                    raise ValueError(f"{path} line {lineno}, column {bad + 1} ({header[bad]}): "
-                                     f"{cells[bad]!r} is not a number") from None
-        if header is None:
-            raise ValueError(f"{path}: no header line")
+        t = csvmeta.read(path, strict_meta=False)      # the one '# key = value' CSV reader
+        meta = {k: _literal(e.text) for k, e in t.meta.items()}
+        header = [c.text for c in t.header]
+        rows = []
+        for lineno, cells in t.rows:
+            if len(cells) != len(header):
+                raise ValueError(f"{path} line {lineno}: {len(cells)} values, the header has {len(header)}")
+            rows.append([csvmeta.number(c, path, lineno, j + 1, header[j], allow_nan=True) for j, c in enumerate(cells)])
         data = np.array(rows, float).reshape(-1, len(header))
         missing = [n for n, _, _ in RECORD_COLUMNS if n not in header]
         if missing:
@@ -254,9 +234,10 @@ class TriaxialResult:
         return path_png
 
 
-def _floatable(c: str) -> bool:
+def _literal(text: str):
+    """A metadata value as to_csv wrote it (repr of a number, string, None...); 'nan'/'inf' as floats."""
+    v = text.strip()
     try:
-        float(c)
-        return True
-    except ValueError:
-        return False
+        return ast.literal_eval(v)
+    except (ValueError, SyntaxError):
+        return float(v) if v in ("nan", "inf", "-inf") else v

@@ -32,7 +32,7 @@ __all__ = ["CSVMetaError", "MetaEntry", "Column", "Table", "parse", "read", "rea
 # units of a dimensionless quantity and their factor
 DIMENSIONLESS_UNITS = {"": 1.0, "-": 1.0, "1": 1.0, "%": 0.01, "fraction": 1.0}
 
-_META_LINE = re.compile(r"^#\s*([A-Za-z_][A-Za-z0-9_]*)\s*=\s*(.*?)\s*$")
+_META_LINE = re.compile(r"^#\s*([A-Za-z_][A-Za-z0-9_.]*)\s*=\s*(.*?)\s*$")   # dotted keys: 'spec.friction' 
 _VALUE_UNIT = re.compile(r"^(.*?)\s*\[([^\]]*)\]\s*$")
 _HEADER_CELL = re.compile(r"^\s*([A-Za-z_][A-Za-z0-9_]*)\s*(?:\[([^\]]*)\]|\(([^)]*)\))?\s*$")
 
@@ -126,13 +126,16 @@ def unit_factor(unit: str | None, kind: str) -> float:
         raise ValueError(f"unit [{u}]: {msg}") from None
 
 
-def number(text: str, path, line: int, column: int, name: str | None = None) -> float:
-    """The finite float of a cell; CSVMetaError naming line, column and name otherwise."""
+def number(text: str, path, line: int, column: int, name: str | None = None, allow_nan: bool = False) -> float:
+    """The finite float of a cell (``allow_nan``: or NaN, 'not defined'); CSVMetaError naming line, column and
+    name otherwise."""
     t = text.strip()
     try:
         v = float(t)
     except ValueError:
         raise CSVMetaError(path, line, column, f"cannot read {t!r} as a number", name) from None
+    if allow_nan and math.isnan(v):
+        return v
     if not math.isfinite(v):
         raise CSVMetaError(path, line, column, f"value {t!r} is not finite (a number is needed)", name)
     return v
@@ -159,7 +162,7 @@ def parse(text: str, path="<string>", *, strict_meta: bool = True, strict_header
                 if not strict_meta:
                     continue
                 raise CSVMetaError(path, lineno, raw.index("#") + 1, f"cannot read metadata {line!r}: expected "
-                                   "'# key = value [unit]' with a key made of letters, digits and '_'")
+                                   "'# key = value [unit]' with a key made of letters, digits, '_' and '.'")
             key = m.group(1)
             if key.lower() in (k.lower() for k in meta):
                 first = next(e for k, e in meta.items() if k.lower() == key.lower())
