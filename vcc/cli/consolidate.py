@@ -25,13 +25,13 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     """Generate a job's specimen and consolidate it; print the consolidated state."""
     args = build_parser().parse_args(argv)
+    job = chamber_job_or_error(args.job, "consolidate")
+    if job is None:
+        return 2
     try:    # before any work
         output_folder(args.out)
     except OSError as exc:
         return error("consolidate", exc)
-    job = chamber_job_or_error(args.job, "consolidate")
-    if job is None:
-        return 2
     domain = make_domain(None)
     lead = domain.rank == 0
     bar = ProgressBar(enabled=lead and not args.quiet)

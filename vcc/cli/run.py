@@ -30,16 +30,18 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
+    job = None
+    if args.job not in JOBS:
+        job = chamber_job_or_error(args.job, "run")
+        if job is None:
+            return 2
     try:    # before any work: a run never loses its results to a bad --out
         output_folder(args.out)
     except OSError as exc:
         return error("run", exc)
-    if args.job in JOBS:
+    if job is None:
         demo.main(particles=args.particles, out=args.out)
         return 0
-    job = chamber_job_or_error(args.job, "run")
-    if job is None:
-        return 2
     domain = make_domain(None)
     lead = domain.rank == 0
     try:   # what the run would refuse on the way (vcc check's checks), refused before any step
