@@ -18,11 +18,32 @@ def main(argv=None):
     ap.add_argument("--velocity", type=float, default=0.5, help="cone speed [m/s]")
     ap.add_argument("--checkpoint", default=None, help="write the consolidated state here")
     ap.add_argument("--restart", default=None, help="start from this consolidated checkpoint (no generation)")
+    ap.add_argument("--switch", default="", help="with --restart of a BC1 checkpoint: for each of these BCs "
+                    "(comma separated) restart, switch to it and hold --hold steps; report wall motion and stress")
+    ap.add_argument("--hold", type=int, default=1000)
     args = ap.parse_args(argv)
     zones = scaling.MultiScaleZones((scaling.ScaleZone(0.04, 20.0), scaling.ScaleZone(0.10, 25.0)))
     spec = SpecimenSpec(0.10, 0.10, zones, scaling.ticino_ts4(), porosity=0.44, seed=3)
     model = vcc.ContactModel(vcc.LinearSpring(E_mod=4e8, k_ratio=2.0), friction=0.6)
-    if args.restart:
+    if args.restart and args.switch:
+        from vcc.chamber.consolidate import switch_boundary
+        from vcc.chamber.prepare import restart_chamber
+        out = {"switch": {}}
+        for bc in args.switch.split(","):
+            sim = restart_chamber(args.restart, model, "BC1", 100e3, 50e3, wall_contact=model.frictionless(),
+                                  domain=make_domain(None, verbose=False))
+            ctl = switch_boundary(sim, bc)
+            at_switch = {w.name: (float(w.point[2]) if w.name in ("top", "bottom") else float(w.radius))
+                         for w in sim.walls}
+            stress0 = {n: c.measured_stress for n, c in ctl.items()}
+            sim.run(args.hold)
+            moved = {w.name: (float(w.point[2]) if w.name in ("top", "bottom") else float(w.radius)) - at_switch[w.name]
+                     for w in sim.walls}
+            out["switch"][bc] = {"controllers": {n: type(c).__name__ for n, c in ctl.items()}, "moved": moved,
+                                 "stress_at_switch": stress0,
+                                 "stress": {n: c.measured_stress for n, c in ctl.items()}}
+        out["ranks"] = sim.domain.size
+    elif args.restart:
         from vcc.chamber.prepare import restart_chamber
         sim = restart_chamber(args.restart, model, args.bc, 100e3, 50e3,
                               wall_contact=model.frictionless(),
@@ -42,7 +63,7 @@ def main(argv=None):
         if args.checkpoint:
             from vcc.io.checkpoint import write_checkpoint
             write_checkpoint(sim, args.checkpoint)
-    if args.penetrate > 0:
+    if args.penetrate > 0 and not args.switch:
         import numpy as np
         from cone import Penetrometer
         from vcc.chamber.penetrate import penetrate

@@ -1,5 +1,5 @@
-"""A small two-zone chamber: generated, consolidated under BC1 and BC3 to the target stresses within 1 %,
-with identical results on 1 and 2 ranks."""
+"""A small two-zone chamber: generated, consolidated under BC1 to the target stresses within 1 %, then
+switched to BC2/BC3/BC4, with identical results on 1 and 2 ranks."""
 import json
 import sys
 
@@ -46,11 +46,59 @@ def test_bc1_reaches_both_stresses_within_one_percent(bc1_serial):
     assert 0.40 < r["porosity"] < 0.48 and r["coordination"] > 2.5
 
 
-def test_bc3_lateral_wall_stays_put_and_plates_reach_sigma_v(tmp_path):
-    r = run_job(1, tmp_path, "BC3")
-    assert r["converged"] and set(r["target"]) == {"bottom", "top"}
-    for wall in ("bottom", "top"):
-        assert abs(r["wall_stress"][wall] / 100e3 - 1.0) < 0.01
+def run_script(tmp_path, *args):
+    env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
+    out = tmp_path / "switch.json"
+    proc = subprocess.run([sys.executable, str(JOB), "--out", str(out), *map(str, args)], capture_output=True,
+                          text=True, timeout=900, env=env)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    return json.loads(out.read_text())
+
+
+@pytest.fixture(scope="module")
+def switched(bc1_serial, tmp_path_factory):
+    """BC2, BC3 and BC4 from the BC1-consolidated chamber (the lab's procedure: both stresses first), each
+    held 1,500 steps under its own BC."""
+    d = tmp_path_factory.mktemp("switch")
+    return run_script(d, "--restart", bc1_serial["checkpoint"], "--switch", "BC2,BC3,BC4", "--hold", 1500)["switch"]
+
+
+@pytest.mark.parametrize("bc", ["BC2", "BC3", "BC4"])
+def test_every_bc_consolidates_to_both_stresses_then_holds_its_strain_controlled_sides(bc1_serial, switched, bc):
+    """Consolidated under BC1: both stresses within 1 % (every BC gets sigma_h on the ring and sigma_v on the
+    plates, which a BC3 consolidated under its own BC never had on the ring). Switched to ``bc``: its
+    zero-strain walls do not move at all; its servoed walls stay within 2 % of their target. (A held wall's
+    stress is not asserted: this loose, free-rotating specimen at K = 0.5 is near the spheres' critical
+    state and creeps under BC1 -- the unbalanced-force ratio stays at ~0.035 --, so under BC2 the plates
+    relax from 100 to ~50 kPa in 3,000 steps, measured.)"""
+    from vcc.lab.servo import BOUNDARY_CONDITIONS
+    r = bc1_serial
+    for wall, target in {"bottom": 100e3, "top": 100e3, "ring0": 50e3}.items():
+        assert abs(r["wall_stress"][wall] / target - 1.0) < 0.01, (wall, r["wall_stress"][wall])
+    plates, lateral = BOUNDARY_CONDITIONS[bc]
+    s = switched[bc]
+    for wall, target in {"bottom": 100e3, "top": 100e3, "ring0": 50e3}.items():   # the state switched from
+        assert abs(s["stress_at_switch"][wall] / target - 1.0) < 0.01, (wall, s["stress_at_switch"][wall])
+    for wall, target in {"bottom": 100e3, "top": 100e3, "ring0": 50e3}.items():
+        mode = plates if wall in ("bottom", "top") else lateral
+        if mode == "strain":
+            assert s["controllers"][wall] == "FixedWall"
+            assert s["moved"][wall] == 0.0, (wall, s["moved"][wall])
+            assert s["stress"][wall] > 0.0
+        else:
+            assert s["controllers"][wall] == "StressServo"
+            # 2 %: the servo chases a creeping specimen (BC4's ring: -1.6 % after 1,500 steps, measured)
+            assert abs(s["stress"][wall] / target - 1.0) < 0.02, (wall, s["stress"][wall])
+    if bc == "BC3":      # the old BC3 test: the plates at sigma_v, the lateral wall still
+        for wall in ("bottom", "top"):
+            assert abs(s["stress"][wall] / 100e3 - 1.0) < 0.01
+
+
+def test_check_prints_the_consolidation_stage():
+    from vcc.chamber.estimate import estimate, format_estimate
+    from vcc.chamber.job import load_job
+    job = load_job(Path(__file__).resolve().parents[1] / "jobs" / "enel_ismes_bc3_122.toml")
+    assert "consolidation: BC1 to σv/σh, then BC3" in format_estimate(estimate(job), job)
 
 
 def test_cone_enters_the_consolidated_chamber(bc1_serial):

@@ -1,4 +1,11 @@
-"""Consolidation of a chamber specimen to (sigma_v, sigma_h) under a boundary condition BC1-BC4.
+"""Consolidation of a chamber specimen to (sigma_v, sigma_h), then the boundary condition BC1-BC4 of the test.
+
+As in the lab (and jobs/README.md), every job is consolidated with both stresses applied: BC1 servos on the
+plates (sigma_v) and on every lateral ring (sigma_h). Only then does :func:`switch_boundary` give the job's
+BC for the penetration: a strain-controlled side (BC2: all, BC3: lateral, BC4: plates) is held where the
+consolidation left it (zero displacement, FixedWall still reporting its stress), a stress-controlled side
+keeps its servo (and the servo's integral state). ``consolidate(sim, bc, ...)`` with bc != "BC1" runs the
+servos of that BC only (a wall of a zero-strain side never gets its stress): what a job must not do.
 
 The plates and the lateral rings get controllers from vcc.lab.servo (stress servos with stiffness-adaptive
 gain, or zero-strain walls) and the run goes on until every stress-controlled wall is within the tolerance
@@ -100,6 +107,36 @@ def attach_to_walls(walls, bc: str, sigma_v: float | None, sigma_h: float | None
             c.area_fn = ring_area(k)
         ring.controller = c
         out[ring.name] = c
+    return out
+
+
+def consolidation_stage_text(bc: str) -> str:
+    """How a job with boundary ``bc`` is consolidated (what `vcc check` and the report print)."""
+    if bc not in BOUNDARY_CONDITIONS:
+        raise ValueError(f"boundary.bc = {bc!r} is not allowed: one of {sorted(BOUNDARY_CONDITIONS)}")
+    return "BC1 to sigma_v/sigma_h" + ("" if bc == "BC1" else f", then {bc}")
+
+
+def switch_boundary(sim, bc: str) -> dict:
+    """After a BC1 consolidation: the controllers of boundary ``bc``. Walls of a strain-controlled side
+    become FixedWall (zero displacement from here on, reporting their stress on the same area); the
+    stress-controlled walls keep their servo and its state. Returns {wall name: controller}."""
+    if bc not in BOUNDARY_CONDITIONS:
+        raise ValueError(f"boundary.bc = {bc!r} is not allowed: one of {sorted(BOUNDARY_CONDITIONS)}")
+    plates, lateral = BOUNDARY_CONDITIONS[bc]
+    bottom, top, rings = _walls(sim)
+    out = {}
+    for walls, mode in (((bottom, top), plates), (rings, lateral)):
+        for w in walls:
+            c = w.controller
+            if mode == "strain" and not isinstance(c, FixedWall):
+                area_fn = getattr(c, "area_fn", None)
+                area = getattr(c, "area", None)
+                w.controller = FixedWall(area_fn=area_fn) if area_fn is not None else FixedWall(area=area)
+                # the stress it carried at the switch, until its first reading
+                w.controller.measured_stress = getattr(c, "measured_stress", None)
+                w.normal_speed = 0.0
+            out[w.name] = w.controller
     return out
 
 

@@ -227,6 +227,8 @@ def format_estimate(est: Estimate, job: Job | None = None) -> str:
              f"{_bytes(BASE_BYTES_PER_RANK)} per rank)")
     L.append(f"  dt: {est.dt:.4g} s = {est.dt / est.dt_critical:g} x critical {est.dt_critical:.4g} s "
              f"({est.dt_governed_by}, smallest grain)")
+    if job is not None:
+        L.append(f"  consolidation: {_stage_words(job.boundary.bc)}; penetration under {job.boundary.bc}")
     L.append(f"  steps: generation ~{est.generation_steps} (an estimate) + consolidation ~{est.consolidation_steps} "
              f"({CONSOLIDATION_CROSSINGS:g} wave crossings of the chamber at {est.wave_speed:.0f} m/s, an estimate) + "
              f"penetration {est.penetration_steps}")
@@ -238,6 +240,11 @@ def format_estimate(est: Estimate, job: Job | None = None) -> str:
     for w in est.warnings:
         L.append(f"  warning: {w}")
     return "\n".join(L)
+
+
+def _stage_words(bc: str) -> str:
+    """'BC1 to σv/σh, then BC3': every BC is consolidated under BC1 first (vcc.chamber.consolidate)."""
+    return "BC1 to σv/σh" + ("" if bc == "BC1" else f", then {bc}")
 
 
 def _bc_words(bc: str):

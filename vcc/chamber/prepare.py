@@ -16,7 +16,7 @@ import time
 import numpy as np
 
 from vcc.chamber.job import Job
-from vcc.chamber.consolidate import consolidate
+from vcc.chamber.consolidate import consolidate, consolidation_stage_text, switch_boundary
 from vcc.chamber.specimen import SpecimenSpec, generate
 
 
@@ -54,19 +54,22 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     path = os.path.join(out_dir, f"{job.name}_consolidated.h5")
     flag = install_signal_checkpoint(sim, path)
     try:
-        rep = consolidate(sim, job.boundary.bc, job.boundary.sigma_v, job.boundary.sigma_h, job.sand.emin,
+        # every BC is consolidated under BC1 to (sigma_v, sigma_h), as in the lab; the job's BC comes after
+        rep = consolidate(sim, "BC1", job.boundary.sigma_v, job.boundary.sigma_h, job.sand.emin,
                           job.sand.emax, sector=spec.sector, tolerance=job.consolidation.stress_tolerance,
                           unbalanced=job.consolidation.unbalanced_force_ratio, progress=progress,
                           stop=lambda: sim.domain.any(flag.signum is not None))
     finally:
         flag.restore()
+    if flag.signum is None:              # an interrupted consolidation goes on under BC1 when resumed
+        switch_boundary(sim, job.boundary.bc)
     write_checkpoint(sim, path)
     report = {"job": job.to_dict(), "particles": sim.n_global, "ranks": sim.domain.size,
               "checksum": sim.checksum(), "specimen_log": res.log,
               "zone_porosity_after_generation": [float(p) for p in res.porosity.porosity],
               "interfaces_after_generation": [{"radius": float(i.radius), "porosity": [float(p) for p in i.porosity]}
                                               for i in res.porosity.interfaces],
-              "consolidation": {"bc": rep.bc, "converged": rep.converged, "steps": rep.steps,
+              "consolidation": {"bc": job.boundary.bc, "stage": consolidation_stage_text(job.boundary.bc), "converged": rep.converged, "steps": rep.steps,
                                 "wall_stress_Pa": rep.wall_stress, "target_Pa": rep.target,
                                 "porosity": rep.porosity, "void_ratio": rep.void_ratio,
                                 "relative_density": rep.relative_density, "coordination": rep.coordination,
