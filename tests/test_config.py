@@ -199,8 +199,13 @@ def test_estimate_arithmetic():
     assert one.seconds == pytest.approx(one.steps * one.particles / E.DEFAULT_RATE)
     assert one.memory_bytes == pytest.approx(one.particles * 1e3 + E.BASE_BYTES_PER_RANK)
     assert one.wave_speed == pytest.approx(math.sqrt(1.5 * 4e8 / 2500))
-    # dt is the smaller of the grain and grain-cone critical steps on the smallest grain, times dt_safety
-    r = 0.5 * 0.3e-3 * 25
+    # dt is the smaller of the grain and grain-cone critical steps on the smallest grain, times dt_safety:
+    # the smallest grain the specimen will have (drawn as generation draws it), at most 0.1 % above the
+    # finest zone's smallest diameter 0.3 mm x 25
+    from vcc.chamber.prepare import specimen_spec
+    from vcc.chamber.specimen import specimen_radii
+    r = float(specimen_radii(specimen_spec(job)).min())
+    assert r == pytest.approx(0.5 * 0.3e-3 * 25, rel=1e-3) and r >= 0.5 * 0.3e-3 * 25
     m = 2500 * 4 / 3 * math.pi * r**3
     dt_cone = min(math.sqrt(m / 3e6), math.sqrt(0.4 * m / 3e6))
     dt_grain = job.contact_model().critical_time_step(m, r, 0.5 * 0.9e-3 * 90, 0.4 * m * r * r, 2500)
@@ -488,28 +493,32 @@ def test_vcc_check_refuses_an_impossible_porosity(tmp_path):
     assert p.returncode == 2 and "sand.porosity" in p.stderr
 
 
-def test_a_time_step_the_cone_cannot_take_is_refused_before_the_run():
-    """The run sets dt = run.dt_safety x the grains' critical step before the cone exists; the cone's springs
-    then refuse it after consolidation. The limit, computed here by hand for MINIMAL (PFC springs: the ball-wall
-    contact of the smallest grain kn = pi r E_mod, ks = kn / k_ratio, rotation governs: dt_grain = sqrt(I /
-    (ks r^2)) = sqrt(0.4 m k_ratio / (pi r E_mod)); the cone: dt_cone = sqrt(0.4 m / ks_cone)), is
-    dt_safety = dt_cone / dt_grain = sqrt(pi r E_mod / (k_ratio ks_cone))."""
+def test_no_time_step_leaves_the_cone_above_its_critical_step():
+    """Before issue #12 the run set dt = run.dt_safety x the grains' critical step before the cone existed,
+    and the cone's springs refused it after consolidation above the limit computed here by hand for MINIMAL
+    (PFC springs: the ball-wall contact of the smallest grain kn = pi r E_mod, ks = kn / k_ratio, rotation
+    governs: dt_grain = sqrt(I / (ks r^2)) = sqrt(0.4 m k_ratio / (pi r E_mod)); the cone: dt_cone =
+    sqrt(0.4 m / ks_cone)), dt_safety = dt_cone / dt_grain = sqrt(pi r E_mod / (k_ratio ks_cone)); vcc check
+    refused such a dt_safety. Now the cone's springs are in the run's step from the start (vcc.engine.timestep):
+    above that limit too the step is dt_safety x the cone's critical step, which the cone always takes."""
     job = C.loads_job(MINIMAL)
     r_min = 0.5 * job.sand.distribution.dmin * job.zones.factors[0]
     limit = math.sqrt(math.pi * r_min * job.contact.E_mod / (job.contact.k_ratio * job.cone.ks))
     assert 0.5 < limit < 1.0                      # 0.886 for the ENEL-ISMES grains and cone
-    ok = replace(job, run=replace(job.run, dt_safety=0.99 * limit))
-    E.estimate(ok)
-    bad = replace(job, run=replace(job.run, dt_safety=1.01 * limit))
-    e = raises_key(lambda: E.estimate(bad), "run.dt_safety", f"{limit:.3g}")
-    assert e.key == "run.dt_safety"
+    for safety in (0.99 * limit, 1.01 * limit, 1.0):
+        est = E.estimate(replace(job, run=replace(job.run, dt_safety=safety)))
+        m = job.sand.density * 4.0 / 3.0 * math.pi * r_min**3
+        dt_cone = math.sqrt(0.4 * m / job.cone.ks)          # by hand, on the finest zone's smallest diameter
+        assert est.dt_governed_by == "grain-cone contact"
+        assert est.dt_critical == pytest.approx(dt_cone, rel=2e-3)   # the drawn smallest grain: <= 0.1 % larger
+        assert est.dt <= est.dt_critical
 
 
-def test_vcc_check_refuses_a_time_step_too_long_for_the_cone(tmp_path):
-    bad = tmp_path / "bad.toml"
-    bad.write_text(with_line("run", "dt_safety = 0.95"))
-    p = vcc("check", bad)
-    assert p.returncode == 2 and "run.dt_safety" in p.stderr and "cone" in p.stderr
+def test_vcc_check_accepts_a_time_step_the_cone_takes(tmp_path):
+    ok = tmp_path / "ok.toml"
+    ok.write_text(with_line("run", "dt_safety = 0.95"))
+    p = vcc("check", ok)
+    assert p.returncode == 0 and "grain-cone contact" in p.stdout
 
 
 def test_rings_thinner_than_the_grains_are_refused():

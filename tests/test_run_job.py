@@ -64,6 +64,20 @@ def test_run_writes_a_self_describing_results_file(serial):
 
 
 @pytest.mark.slow
+def test_the_dt_printed_by_check_is_the_dt_run(serial):
+    """One time step (vcc.engine.timestep): what `vcc check` prints is what the run integrated with, the
+    penetrometer's springs included from the start (they govern here)."""
+    from vcc.chamber.estimate import estimate
+    from vcc.chamber.job import load_job
+    _, _, s = serial
+    est = estimate(load_job(TINY))
+    assert s["dt"] == est.dt and est.dt_governed_by == "grain-cone contact"
+    proc = subprocess.run([sys.executable, "-m", "vcc.cli.main", "check", str(TINY)], capture_output=True,
+                          text=True, timeout=120, env=ENV)
+    assert f"dt: {s['dt']:.4g} s" in proc.stdout
+
+
+@pytest.mark.slow
 def test_run_draws_pictures_and_writes_vtk(serial):
     out, _, s = serial
     for name in ("profile.png", "stress_maps.png", "specimen_zones.png", "specimen_mu_r.png", "robertson.png",

@@ -11,9 +11,10 @@ Memory: ``BYTES_PER_PARTICLE`` = 1 KB per particle, measured with ``vcc bench`` 
 history at ~5.9 contacts per particle), plus ``BASE_BYTES_PER_RANK`` (~160 MB measured: the interpreter,
 numpy and the compiled kernels) per rank.
 
-Time step: ``ContactModel.critical_time_step`` of the job's grain contact model on the smallest grain (the
-smallest diameter of the finest zone; its ball-wall contact is the stiffest), and the grain-cone spring
-(kn, ks of [cone]) on that grain; dt = run.dt_safety x the smaller.
+Time step: the run's own (``vcc.chamber.prepare.job_time_step`` -> ``vcc.engine.timestep``): run.dt_safety x
+the smallest critical step of every contact model of the run (grain-grain, grain-wall, the penetrometer's
+kn, ks) on the smallest grain of the radii the specimen will have (drawn with the job's seed as generation
+draws them), so the printed dt is the dt integrated with, bit for bit.
 
 Steps:
 
@@ -141,26 +142,13 @@ def estimate(job: Job, rate: float = DEFAULT_RATE, ranks: int = 1) -> Estimate:
                                  d_min=g.dmin, d50=g.d50, d_max=g.dmax))
     total = int(round(sum(r.particles for r in rows)))
 
-    # time step: the smallest grain against the stiffest contact
-    rho = job.sand.density * job.run.density_scale       # masses and inertias scaled: longer stable steps
-    r_min = 0.5 * min(r.d_min for r in rows)
-    r_max = 0.5 * max(r.d_max for r in rows)
-    m_min = rho * 4.0 / 3.0 * math.pi * r_min**3
-    rotates = job.shape.rotation != "fixed"
-    i_min = 0.4 * m_min * r_min**2 if rotates else None
-    dt_grain = job.contact_model().critical_time_step(m_min, r_min, r_max, i_min, rho)
-    dt_cone = math.sqrt(m_min / job.cone.kn)
-    if rotates:
-        dt_cone = min(dt_cone, math.sqrt(i_min / (job.cone.ks * r_min**2)))
-    dt_crit = min(dt_grain, dt_cone)
-    governed = "grain contact" if dt_grain <= dt_cone else "grain-cone contact"
-    dt = job.run.dt_safety * dt_crit
-    if job.run.dt_safety * dt_grain > dt_cone:
-        raise JobError("run.dt_safety", f"key 'run.dt_safety' = {job.run.dt_safety!r}: the run's time step "
-                       f"{job.run.dt_safety:g} x {dt_grain:.4g} s (the grains' critical step, set before the cone "
-                       f"is added) is above the grain-cone critical step {dt_cone:.4g} s (cone.kn, cone.ks on the "
-                       "smallest grain): the cone would be refused after consolidation; use run.dt_safety <= "
-                       f"{dt_cone / dt_grain:.3g}")
+    # time step: the one the run uses (vcc.chamber.prepare.job_time_step on the radii the specimen will have)
+    from vcc.chamber.prepare import job_time_step
+
+    ts = job_time_step(job)
+    dt_crit, governed, dt = ts.critical, ts.governed_by, ts.dt
+    # (the cone's springs are in the step from the start: no dt_safety can leave the cone above it, as the old
+    # step of the grains alone could, which vcc check then had to refuse)
 
     c = wave_speed(job)
     length = max(job.chamber.diameter, job.chamber.height)

@@ -39,6 +39,16 @@ def penetrometer_from_job(job) -> Penetrometer:
                         velocity=c.velocity)
 
 
+def penetrometer_contact(pen: Penetrometer, grain_model):
+    """The tip's contact model: linear kn, ks of the penetrometer with the grains' damping and rolling
+    resistance (the sleeve and shaft differ only in friction). Its springs enter the run's time step from
+    the start (vcc.chamber.estimate.time_step): the cone is the stiffest contact of the shipped jobs."""
+    from vcc.engine.contact import ContactModel, LinearSpring
+
+    return ContactModel(LinearSpring(kn=pen.kn, ks=pen.ks), pen.tip_friction, grain_model.damping,
+                        grain_model.rolling)
+
+
 def penetrometer_walls(pen: Penetrometer, apex, grain_model, axis=(0.0, 0.0, 1.0)):
     """[tip, sleeve, shaft] walls of ``pen`` with its apex at ``apex`` [m], moving at -velocity along ``axis``
     (the axis points from the apex into the body). Contacts: linear kn, ks of the penetrometer with the
@@ -46,8 +56,7 @@ def penetrometer_walls(pen: Penetrometer, apex, grain_model, axis=(0.0, 0.0, 1.0
     from vcc.engine.contact import ContactModel, LinearSpring
 
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
-    base = ContactModel(LinearSpring(kn=pen.kn, ks=pen.ks), pen.tip_friction, grain_model.damping,
-                        grain_model.rolling)
+    base = penetrometer_contact(pen, grain_model)
     vel = tuple(-pen.velocity * axis)
     sp = pen.spans()
     walls = [ConeTipWall(name="cone_tip", point=tuple(apex), axis=tuple(axis), half_angle=pen.half_angle,

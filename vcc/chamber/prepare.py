@@ -26,6 +26,28 @@ def specimen_spec(job: Job) -> SpecimenSpec:
                         density=job.sand.density, sector=round(math.degrees(job.chamber.sector)), seed=job.run.seed)
 
 
+def time_step_contacts(job: Job) -> dict:
+    """Every contact model of the job's run, by label: grains, chamber walls, the penetrometer."""
+    from vcc.chamber.penetrate import penetrometer_contact, penetrometer_from_job
+
+    grain = job.contact_model()
+    return {"grain contact": grain, "wall contact": job.wall_contact_model(),
+            "grain-cone contact": penetrometer_contact(penetrometer_from_job(job), grain)}
+
+
+def job_time_step(job: Job, radii=None):
+    """The job's time step (vcc.engine.timestep.TimeStep): dt_safety x the critical step of its stiffest
+    contact on its smallest grain, from the radii the specimen will have (drawn as generate() draws them).
+    `vcc check` prints it and the run integrates with it."""
+    from vcc.chamber.specimen import specimen_radii
+    from vcc.engine.timestep import stable_time_step
+
+    if radii is None:
+        radii = specimen_radii(specimen_spec(job))
+    return stable_time_step(job.run.dt_safety, time_step_contacts(job), radii, job.sand.density,
+                            job.run.density_scale, rotates=job.shape.rotation != "fixed")
+
+
 def shape_assigner(job: Job):
     """Per-grain (psi, mu_r) from the job's [shape] (None when rotation is not resisted)."""
     sh = job.shape
@@ -49,7 +71,8 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     res = generate(spec, job.contact_model(), dt_safety=job.run.dt_safety, n_rings=job.boundary.rings,
                    local_damping=job.contact.local_damping, domain=domain, verbose=verbose, progress=progress,
                    shape=shape_assigner(job), wall_contact=job.wall_contact_model(), rotation=job.shape.rotation,
-                   friction_during=job.consolidation.generation_friction, density_scale=job.run.density_scale)
+                   friction_during=job.consolidation.generation_friction, density_scale=job.run.density_scale,
+                   time_step_contacts=time_step_contacts(job))
     sim = res.sim
     path = os.path.join(out_dir, f"{job.name}_consolidated.h5")
     flag = install_signal_checkpoint(sim, path)

@@ -130,7 +130,7 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
     except ValueError as exc:
         steady = {"error": str(exc)}
     corr = correlation_for(job, rep)
-    summary = {"job": job.name, "ranks": sim.domain.size, "particles": sim.n_global,
+    summary = {"job": job.name, "ranks": sim.domain.size, "particles": sim.n_global, "dt": sim.dt,
                "checksum": sim.checksum(), "consolidation": report["consolidation"],
                "penetration": {"steps": pr.steps, "seconds": pr.seconds, "interrupted": pr.interrupted,
                                "inertial_number": pr.inertial_number,

@@ -26,6 +26,7 @@ from vcc.chamber.job import POROSITY_RANGE
 from vcc.engine.contact import ContactModel
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
+from vcc.engine.timestep import stable_time_step
 from vcc.engine.walls import CylinderWall, PlaneWall
 from vcc.lab.measure import max_overlap_ratio
 
@@ -54,6 +55,12 @@ class SpecimenSpec:
                              f"between about 0.35 (dense) and 0.5 (loose); use a value in ({lo:g}, {hi:g})")
         if self.sector not in (360.0, 180.0, 90.0, 360, 180, 90):
             raise ValueError(f"SpecimenSpec.sector = {self.sector!r} is not allowed: one of 360, 180, 90 [deg]")
+
+
+def specimen_radii(spec: SpecimenSpec) -> np.ndarray:
+    """The radii [m] generate() will give the specimen (the same draw: its first use of the seed's stream)."""
+    rng = np.random.default_rng(spec.seed)
+    return sample_specimen_radii(spec.gsd, spec.zones, spec.height * spec.sector / 360.0, spec.porosity, rng).radii
 
 
 def chamber_walls(spec: SpecimenSpec, n_rings: int = 1):
@@ -141,11 +148,16 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              local_damping: float = 0.7, max_overlap: float = 0.005, max_growth: float = 0.03,
              min_growth: float = 1e-3, max_stall: int = 20, loosen: float = 0.06, strain_per_step: float = 2e-6, domain=None,
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
-             rotation: str | None = None, density_scale: float = 1.0) -> SpecimenResult:
+             rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
+             checkpoint=None) -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
-    run's rotation mode (default 'resisted' with rolling resistance, else 'free').
+    run's rotation mode (default 'resisted' with rolling resistance, else 'free'). time_step_contacts:
+    {label: ContactModel} of every contact the run will meet after generation (grain, walls, the
+    penetrometer): the time step set after the expansion is vcc.engine.timestep.stable_time_step of them on
+    the final radii, the figure `vcc check` prints (default: the grain and wall contacts only).
+    checkpoint: optional callable(sim, stage, state) called between stages (vcc.chamber.prepare's schedule).
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
@@ -208,9 +220,13 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     n = s.n_local
     target = radii[s.gid[:n] - 1]
     sim.scale_radii(target / s.radius[:n])
-    # the grains are at their final (larger, heavier) size: the stable time step is longer
-    sim.set_time_step(dt_safety * sim.critical_time_step())
-    log.append(f"time step {sim.dt:.4g} s after expansion ({dt_safety} x critical)")
+    # the grains are at their final (larger, heavier) size: the stable time step is longer; every contact of
+    # the run (the penetrometer's too) from here on, so that the dt of vcc check is the dt run
+    contacts = time_step_contacts or {"grain contact": contact, "wall": wc}
+    ts = stable_time_step(dt_safety, contacts, radii, spec.density, density_scale, rotates=rotation != "fixed")
+    sim.set_time_step(ts.dt)
+    log.append(f"time step {sim.dt:.4g} s after expansion ({dt_safety} x critical {ts.critical:.4g} s, "
+               f"{ts.governed_by})")
     # isotropic compression to the target porosity (exact: from the chamber's volume)
     solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
     v_target = solid / (1.0 - spec.porosity)

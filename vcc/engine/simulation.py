@@ -19,6 +19,7 @@ from vcc.engine.integrate import ROT_FIXED, ROT_FREE, ROT_RESISTED, bad_particle
 from vcc.engine.neighbor import build_pairs, pair_keys, spatial_order, transfer_history
 from vcc.engine.particles import Particles
 from vcc.engine.state import ParticleState, sphere_mass_inertia
+from vcc.engine.timestep import critical_time_step
 from vcc.engine.walls import CylinderWall, PlaneWall, Wall, WallReading
 
 # the rotation modes, the one table (vcc.analysis.shape and the chamber job check names against it)
@@ -118,11 +119,11 @@ class Simulation:
         self.mass_min, self.inertia_min = m_min, i_min   # [kg], [kg m^2]: critical time steps of added walls
         rho_min = float((particles.density * settings.density_scale).min())
         self.rho_min = rho_min
-        self.dt_critical = contact.critical_time_step(m_min, self.r_min, self.r_max, i_min, rho_min)
+        self.dt_critical, governed, _ = self._critical(self.walls)
         self.dt = settings.dt
         if self.dt > self.dt_critical:
             raise ValueError(f"RunSettings.dt = {self.dt:.4g} s is not allowed: above the critical time step "
-                             f"{self.dt_critical:.4g} s of this packing and contact model (use <= "
+                             f"{self.dt_critical:.4g} s of this packing and contact model ({governed}; use <= "
                              f"{0.2 * self.dt_critical:.3g} s, i.e. a safety factor 0.2)")
         self.v_limit = settings.v_limit if settings.v_limit is not None else 0.5 * self.r_min / self.dt
         self.gravity = np.asarray(settings.gravity, float)
@@ -167,15 +168,17 @@ class Simulation:
                 scale = np.maximum(scale, wall.contact.force_scale(radius))
         return scale
 
-    def critical_time_step(self) -> float:
+    def critical_time_step(self, extra_walls=()) -> float:
         """Critical time step [s] of the current packing (sizes change in radius expansion) and contact models,
-        the walls' own included."""
-        crit = self.contact.critical_time_step(self.mass_min, self.r_min, self.r_max, self.inertia_min, self.rho_min)
-        for wall in self.walls:
-            if wall.contact is not None:
-                crit = min(crit, wall.contact.critical_time_step(self.mass_min, self.r_min, self.r_max,
-                                                                 self.inertia_min, self.rho_min))
-        return crit
+        the walls' own included (and those of ``extra_walls``, about to be added): vcc.engine.timestep."""
+        return self._critical(list(self.walls) + list(extra_walls))[0]
+
+    def _critical(self, walls):
+        contacts = {"grain contact": self.contact}
+        for wall in walls:
+            contacts[f"wall {wall.name}"] = self._wall_model(wall)
+        inertia = None if self.rotation == ROT_FIXED else self.inertia_min
+        return critical_time_step(contacts, self.mass_min, self.r_min, self.r_max, inertia, self.rho_min)
 
     def set_time_step(self, dt: float) -> None:
         """Change the time step [s] between steps (after radius expansion the grains are heavier and the
@@ -198,13 +201,11 @@ class Simulation:
         if not walls:
             return
         s = self.state
-        for wall in walls:
-            m = self._wall_model(wall)
-            crit = m.critical_time_step(self.mass_min, self.r_min, self.r_max, self.inertia_min)
-            if self.dt > crit:
-                raise ValueError(f"wall {wall.name!r}: the time step {self.dt:.4g} s is above the critical time step "
-                                 f"{crit:.4g} s of its contacts with the lightest grain: lower dt or the wall's "
-                                 "stiffness")
+        crit, label, _ = self._critical(walls)
+        if self.dt > crit:
+            raise ValueError(f"{label!r}: the time step {self.dt:.4g} s is above the critical time step "
+                             f"{crit:.4g} s of its contacts with the lightest grain: lower dt or the wall's "
+                             "stiffness (give the wall's contact model to the time step: vcc.engine.timestep)")
         n_old = len(self.walls)
         self.walls.extend(walls)
         n_new = len(self.walls)
