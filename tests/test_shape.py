@@ -81,11 +81,26 @@ def test_preset_moments_on_1e5_samples(name):
 
 
 def test_preset_values_and_errors():
-    assert PRESETS == {"hostun": (0.82, 0.06, -0.75), "caicos": (0.94, 0.04, -1.89),
-                       "ottawa": (0.88, 0.05, -1.55)}
+    assert {k: PRESETS[k] for k in ("hostun", "caicos", "ottawa")} == {
+        "hostun": (0.82, 0.06, -0.75), "caicos": (0.94, 0.04, -1.89), "ottawa": (0.88, 0.05, -1.55)}
+    assert set(PRESETS) == {"hostun", "caicos", "ottawa", "ticino"}
     assert preset("Hostun").name == "hostun"
-    with pytest.raises(ValueError, match="ticino"):
-        preset("ticino")
+    with pytest.raises(ValueError, match="ticino"):     # the error lists the allowed names
+        preset("toyoura")
+
+
+def test_ticino_preset_gives_the_calibrated_rolling_friction():
+    """Seed 000 (Ticino, 6,713 balls): mu_r between 0.35 and 0.45. Through mu_r = 0.1963 psi^-8.982 the
+    preset's psi (0.925 +- 0.0065) must put ~95 % of the grains there, the mean near 0.40 -- not Hostun's
+    mean ~1.6 with grains up to ~100."""
+    psi, mu = assign_rolling_friction(100_000, "ticino", None, np.random.default_rng(7))
+    assert abs(psi.mean() - 0.925) < 0.001 and 0.91 < np.median(psi) < 0.94
+    inside = np.mean((mu >= 0.35) & (mu <= 0.45))
+    assert 0.92 < inside < 0.98, inside
+    assert 0.38 < mu.mean() < 0.42 and mu.max() < 0.7
+    # the inverted law at the range's ends: psi 0.9118 and 0.9377
+    assert 0.1963 * 0.9118 ** -8.982 == pytest.approx(0.45, rel=2e-3)
+    assert 0.1963 * 0.9377 ** -8.982 == pytest.approx(0.35, rel=2e-3)
 
 
 @pytest.mark.parametrize("m, s, g", [(0.80, 0.05, 0.0), (0.70, 0.08, 0.5), (0.90, 0.03, -0.3),
@@ -106,8 +121,8 @@ def test_upper_one_case_fits_other_moments(m, s, g):
 
 
 def test_presets_pin_lower_bound_at_zero_and_stay_below_one():
-    # all three sands are more left-skewed than a beta on [lower >= 0, 1] allows
-    for name in PRESETS:
+    # all three measured sands are more left-skewed than a beta on [lower >= 0, 1] allows
+    for name in ("hostun", "caicos", "ottawa"):
         p = preset(name).params
         assert p["lower"] == 0.0 and 0.9 < p["upper"] < 1.0
         assert p["alpha"] > 8.982            # so that E[psi^-8.982] (the mean mu_r) is finite
@@ -347,7 +362,7 @@ def test_single_value_stats():
     ({"name": "x", "rotation_mode": "resisted", "mu_r_constant": 0.5, "sphericity_source": "hostun"},
      "mu_r_constant"),
     ({"name": "x", "rotation_mode": "resisted", "mu_r_constant": -0.5}, "mu_r_constant"),
-    ({"name": "x", "rotation_mode": "resisted", "sphericity_source": "ticino"}, "sphericity_source"),
+    ({"name": "x", "rotation_mode": "resisted", "sphericity_source": "toyoura"}, "sphericity_source"),   # not a preset
     ({"name": "x", "rotation_mode": "resisted", "mu_r_constant": np.inf}, "mu_r_constant"),
 ])
 def test_rotation_preset_validation(kw, field):

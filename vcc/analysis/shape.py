@@ -19,7 +19,8 @@ Sphericity sources (each has ``sample(n, rng, sizes=None, size_correlation=0.0)`
   perimeter sphericity ``S_P = p_n / p`` (grain on its most stable plane) and converts it by
   ``psi = 1.075 * S_P - 0.067``.
 * ``MomentSphericity(mean, std, skew)`` -- a bounded distribution fitted to the three moments (see its doc).
-* ``PRESETS`` / ``preset(name)`` -- the measured moments of Hostun sand, Caicos ooids and Ottawa sand.
+* ``PRESETS`` / ``preset(name)`` -- the measured moments of Hostun sand, Caicos ooids and Ottawa sand, and
+  moments for Ticino sand derived from its calibrated rolling friction (0.35-0.45, see PRESETS).
 
 CSV format (comma separated, UTF-8): blank lines and lines starting with ``#`` are skipped; the first other line
 is a header naming the columns (case and surrounding spaces ignored); one grain per row. ``from_csv`` reads the
@@ -523,13 +524,18 @@ PRESETS: dict[str, tuple[float, float, float]] = {
     "hostun": (0.82, 0.06, -0.75),
     "caicos": (0.94, 0.04, -1.89),
     "ottawa": (0.88, 0.05, -1.55),
+    # Ticino sand: no measured psi in the seeds; its DEM calibration (seed 000, the Ticino sample, 6,713
+    # balls) gives rolling friction between 0.35 and 0.45. Inverting mu_r = 0.1963 psi^-8.982 over that range:
+    # psi in [0.9118, 0.9377]. Moments: mean = the middle of it, 0.925; std = a quarter of its width, 0.0065
+    # (about 95 % of the grains inside); skew 0 (nothing says which side is longer). DERIVED, not measured.
+    "ticino": (0.925, 0.0065, 0.0),
 }
 # Hostun sand: psi vs grain volume correlation (REFERENCE §1); used here as a rank correlation
 HOSTUN_SIZE_CORRELATION = -0.26
 
 
 def preset(name: str) -> MomentSphericity:
-    """MomentSphericity of a measured sand: 'hostun', 'caicos' or 'ottawa'."""
+    """MomentSphericity of a sand: 'hostun', 'caicos', 'ottawa' (measured) or 'ticino' (derived)."""
     key = str(name).strip().lower()
     if key not in PRESETS:
         raise ValueError(f"preset name = {name!r}: allowed {sorted(PRESETS)}")

@@ -149,23 +149,35 @@ def chamber_volume(sim, sector: float = 360.0) -> float:
 def consolidate(sim, bc: str, sigma_v: float | None, sigma_h: float | None, emin: float, emax: float,
                 sector: float = 360.0, tolerance: float = 0.01, unbalanced: float = 1e-2, check_every: int = 200,
                 max_steps: int = 500_000, hold_checks: int = 3, max_speed: float | None = None,
-                progress=None, stop=None) -> ConsolidationReport:
+                progress=None, stop=None, on_check=None, resume: dict | None = None) -> ConsolidationReport:
     """Run until the stress targets and the unbalanced-force ratio hold; see the module docstring.
 
     stop: optional collective callable checked after each check interval (e.g. a signal flag agreed by all
     ranks); when it returns True the run stops early and the report says it did not converge.
+    on_check(sim, state): called after each check interval with the loop's state (JSON-able: what
+    ``resume`` takes), e.g. to write a checkpoint on schedule. resume: that state, to continue a run
+    restarted from such a checkpoint: the walls keep the controllers (and servo state) the restart gave
+    them instead of new ones.
     """
     if bc not in BOUNDARY_CONDITIONS:
         raise ValueError(f"boundary.bc = {bc!r} is not allowed: one of {sorted(BOUNDARY_CONDITIONS)}")
     t0 = time.perf_counter()
-    ctl = attach_boundary(sim, bc, sigma_v, sigma_h, sector, max_speed, tolerance=tolerance)
+    if resume is None:
+        ctl = attach_boundary(sim, bc, sigma_v, sigma_h, sector, max_speed, tolerance=tolerance)
+    else:
+        bottom, top, rings = _walls(sim)
+        ctl = {w.name: w.controller for w in (bottom, top, *rings)}
     targets = {name: c.target_stress for name, c in ctl.items() if isinstance(c, StressServo)}
     solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * sim.state.radius[: sim.state.n_local] ** 3)
     steps = 0
     ok_in_row = 0
     history = []
     ratio = math.inf
-    while steps < max_steps:
+    if resume is not None:
+        steps, ok_in_row, ratio = int(resume["steps"]), int(resume["ok_in_row"]), float(resume["ratio"])
+        history = [tuple(h) for h in resume["history"]]
+    # a checkpoint taken as the run converged leaves nothing to run
+    while steps < max_steps and ok_in_row < hold_checks:
         sim.run(check_every)
         steps += check_every
         stress = {name: c.measured_stress for name, c in ctl.items() if getattr(c, "measured_stress", None) is not None}
@@ -175,6 +187,9 @@ def consolidate(sim, bc: str, sigma_v: float | None, sigma_h: float | None, emin
         ok_in_row = ok_in_row + 1 if (on_target and ratio <= unbalanced) else 0
         if progress:
             progress("consolidate", steps, max_steps, stress, ratio)
+        if on_check is not None:
+            on_check(sim, {"steps": steps, "ok_in_row": ok_in_row, "ratio": ratio,
+                           "history": [list(h) for h in history]})
         if ok_in_row >= hold_checks or (stop is not None and stop()):
             break
     porosity = 1.0 - solid / chamber_volume(sim, sector)

@@ -240,7 +240,7 @@ class Shape(_Section):
 
     SECTION = "shape"
     rotation: str = _f("str", "free", doc="'free', 'fixed' or 'resisted'", choices=tuple(ROTATION_MODES))
-    sphericity: str | None = _f("str", None, doc="preset 'hostun', 'caicos', 'ottawa' or a CSV with a psi "
+    sphericity: str | None = _f("str", None, doc="preset 'hostun', 'caicos', 'ottawa', 'ticino' or a CSV with a psi "
                                 "column (relative to the job file); 'resisted' only")
     mu_r: float | None = _f("number", None, doc="one rolling friction for every grain [-]; 'resisted' only",
                             gt=0.0)
@@ -689,7 +689,7 @@ factors = [13, 28, 36]
 
 [shape]
 rotation = "resisted"
-sphericity = "hostun"
+sphericity = "ticino"         # moments derived from Ticino's calibrated mu_r 0.35-0.45 (vcc.analysis.shape.PRESETS)
 
 [contact]
 E_mod = "4e8 Pa"

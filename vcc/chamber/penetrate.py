@@ -110,7 +110,8 @@ class _Accumulator:
 def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, output_every: int = 200,
               field_depths=(), fields_fn=None, progress=None, stop=None, d50_near: float | None = None,
               mean_stress: float | None = None, density: float | None = None,
-              hold_top: bool = True) -> PenetrationResult:
+              hold_top: bool = True, checkpoints=None, stage_record: dict | None = None,
+              resume: dict | None = None, fields_done: dict | None = None) -> PenetrationResult:
     """Push ``pen`` from the top plate to ``depth`` [m] below it; returns the PenetrationResult.
 
     ``hold_top``: the top plate stops (a zero-displacement wall that still reports its stress) while the
@@ -121,6 +122,11 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
     ``fields_fn(sim, label)`` (optional) is called when the tip passes each of ``field_depths`` [m] and at
     the end; its return value is stored under the label. ``stop()`` -> True ends the stage early (a signal);
     ``progress(stage, done, total, info)`` reports the depth and the current qc.
+
+    ``checkpoints`` (vcc.chamber.checkpoints.JobCheckpoints): after every step where one is due, a
+    checkpoint whose stage record is ``stage_record`` plus {"stage": "penetrate", "state": the loop's
+    state}. ``resume``: that state, in a simulation restarted from such a checkpoint (its walls already hold
+    the penetrometer and the held top plate); ``fields_done``: the fields already taken before it.
     """
     if not depth > 0:
         raise ValueError(f"penetration depth = {depth!r} is not allowed: must be > 0 [m]")
@@ -128,22 +134,27 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
     if "top" not in planes:
         raise ValueError("penetrate: the simulation has no plane wall named 'top' to enter through")
     top = planes["top"]
-    if hold_top and top.controller is not None:
-        from vcc.lab.servo import FixedWall
+    if resume is None:
+        if hold_top and top.controller is not None:
+            from vcc.lab.servo import FixedWall
 
-        old = top.controller
-        area = getattr(old, "area_fn", None)
-        top.controller = FixedWall(area_fn=area) if area is not None else FixedWall(area=getattr(old, "area", None))
-        top.normal_speed = 0.0
-    chamber = list(sim.walls)
-    z_surface = float(top.point[2])
-    apex0 = np.array([float(top.point[0]), float(top.point[1]), z_surface])
-    walls = penetrometer_walls(pen, apex0, sim.contact)
+            old = top.controller
+            area = getattr(old, "area_fn", None)
+            top.controller = FixedWall(area_fn=area) if area is not None else FixedWall(area=getattr(old, "area", None))
+            top.normal_speed = 0.0
+        chamber = list(sim.walls)
+        z_surface = float(top.point[2])
+        apex0 = np.array([float(top.point[0]), float(top.point[1]), z_surface])
+        walls = penetrometer_walls(pen, apex0, sim.contact)
+        sim.add_walls(walls)
+    else:
+        chamber = [w for w in sim.walls if not w.name.startswith("cone_")]
+        walls = [w for w in sim.walls if w.name.startswith("cone_")]
+        z_surface = float(resume["z_surface"])
     tip = walls[0]
     sleeve = walls[1] if len(walls) == 3 else None
     shaft = walls[-1]
     top.opening = lambda plate: pen.opening_radius(float(plate.point[2]) - float(tip.point[2]))
-    sim.add_walls(walls)
     dt = sim.dt
     n_steps = int(math.ceil(depth / (pen.velocity * dt)))
     factor = sector_factor(sector)
@@ -155,6 +166,18 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
     out = PenetrationResult(series={}, wall_stress={}, sector=sector)
     t0 = time.perf_counter()
     step0 = sim.step_count
+    k = 0
+    if resume is not None:
+        k, step0 = int(resume["k"]), int(resume["step0"])
+        rows = {key: list(v) for key, v in resume["rows"].items()}
+        stresses = {key: list(v) for key, v in resume["stresses"].items()}
+        acc.n, acc.sums = int(resume["acc_n"]), dict(resume["acc_sums"])
+        pending = list(resume["pending"])
+        out.fields.update(fields_done or {})
+
+    def state():
+        return {"k": k, "step0": step0, "z_surface": z_surface, "rows": rows, "stresses": stresses,
+                "acc_n": acc.n, "acc_sums": acc.sums, "pending": pending}
 
     def record():
         m = acc.means()
@@ -185,7 +208,6 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
         acc.reset()
         return d, qc
 
-    k = 0
     while k < n_steps:
         if stop is not None and k % output_every == 0 and stop():   # collective: on a schedule
             out.interrupted = True
@@ -200,6 +222,8 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
             while pending and d >= pending[0] and fields_fn is not None:
                 label = f"depth_{pending.pop(0):.4f}m"
                 out.fields[label] = fields_fn(sim, label)
+        if checkpoints is not None and checkpoints.due(sim):
+            checkpoints.write(sim, {**(stage_record or {}), "stage": "penetrate", "state": state()})
     if fields_fn is not None:
         out.fields["end"] = fields_fn(sim, "end")
     out.series = {k: np.asarray(v, float) for k, v in rows.items()}

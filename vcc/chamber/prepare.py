@@ -61,47 +61,90 @@ def shape_assigner(job: Job):
                                                   size_correlation=sh.size_correlation)
 
 
-def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool = True, progress=None):
-    """Generate the job's specimen and consolidate it; returns (sim, specimen result, report)."""
+def _specimen_record(res) -> dict:
+    return {"log": list(res.log), "zone_porosity": [float(p) for p in res.porosity.porosity],
+            "interfaces": [{"radius": float(i.radius), "porosity": [float(p) for p in i.porosity]}
+                           for i in res.porosity.interfaces]}
+
+
+def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool = True, progress=None,
+                      checkpoints=None, resume=None):
+    """Generate the job's specimen and consolidate it; returns (sim, specimen record, report, report dict).
+
+    Consolidation is always under BC1 to (sigma_v, sigma_h); then the job's BC (switch_boundary).
+    checkpoints: a vcc.chamber.checkpoints.JobCheckpoints (default: the job's ``run.checkpoint_every`` in
+    ``out_dir``); resume: (path, Checkpoint) of a checkpoint taken in this stage, to continue from it.
+    """
+    from vcc.chamber.checkpoints import JobCheckpoints
     from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
 
     os.makedirs(out_dir, exist_ok=True)
     t0 = time.perf_counter()
     spec = specimen_spec(job)
-    res = generate(spec, job.contact_model(), dt_safety=job.run.dt_safety, n_rings=job.boundary.rings,
-                   local_damping=job.contact.local_damping, domain=domain, verbose=verbose, progress=progress,
-                   shape=shape_assigner(job), wall_contact=job.wall_contact_model(), rotation=job.shape.rotation,
-                   friction_during=job.consolidation.generation_friction, density_scale=job.run.density_scale,
-                   time_step_contacts=time_step_contacts(job))
-    sim = res.sim
+    if checkpoints is None:
+        checkpoints = JobCheckpoints(out_dir, job.name, job.run.checkpoint_every)
+    bd = job.boundary
+    if resume is None:
+        res = generate(spec, job.contact_model(), dt_safety=job.run.dt_safety, n_rings=bd.rings,
+                       local_damping=job.contact.local_damping, domain=domain, verbose=verbose, progress=progress,
+                       shape=shape_assigner(job), wall_contact=job.wall_contact_model(), rotation=job.shape.rotation,
+                       friction_during=job.consolidation.generation_friction, density_scale=job.run.density_scale,
+                       time_step_contacts=time_step_contacts(job))
+        sim = res.sim
+        specimen = _specimen_record(res)
+        state = None
+    else:
+        path0, ck = resume
+        if ck.stage.get("stage") != "consolidate":
+            raise ValueError(f"{path0}: a checkpoint of stage {ck.stage.get('stage')!r}, not 'consolidate'")
+        sim = restart_chamber(path0, job.contact_model(), "BC1", bd.sigma_v, bd.sigma_h, spec.sector,
+                              wall_contact=job.wall_contact_model(), domain=domain,
+                              tolerance=job.consolidation.stress_tolerance, verbose=verbose)
+        specimen, state = ck.stage["specimen"], ck.stage["state"]
+    checkpoints.last = max(checkpoints.last, sim.step_count)
     path = os.path.join(out_dir, f"{job.name}_consolidated.h5")
     flag = install_signal_checkpoint(sim, path)
+
+    def on_check(s, st):
+        checkpoints.maybe(s, lambda: {"stage": "consolidate", "specimen": specimen, "state": st})
+
     try:
         # every BC is consolidated under BC1 to (sigma_v, sigma_h), as in the lab; the job's BC comes after
-        rep = consolidate(sim, "BC1", job.boundary.sigma_v, job.boundary.sigma_h, job.sand.emin,
+        rep = consolidate(sim, "BC1", bd.sigma_v, bd.sigma_h, job.sand.emin,
                           job.sand.emax, sector=spec.sector, tolerance=job.consolidation.stress_tolerance,
                           unbalanced=job.consolidation.unbalanced_force_ratio, progress=progress,
-                          stop=lambda: sim.domain.any(flag.signum is not None))
+                          stop=lambda: sim.domain.any(flag.signum is not None), on_check=on_check, resume=state)
     finally:
         flag.restore()
     if flag.signum is None:              # an interrupted consolidation goes on under BC1 when resumed
-        switch_boundary(sim, job.boundary.bc)
+        switch_boundary(sim, bd.bc)
     write_checkpoint(sim, path)
     report = {"job": job.to_dict(), "particles": sim.n_global, "ranks": sim.domain.size,
-              "checksum": sim.checksum(), "specimen_log": res.log,
-              "zone_porosity_after_generation": [float(p) for p in res.porosity.porosity],
-              "interfaces_after_generation": [{"radius": float(i.radius), "porosity": [float(p) for p in i.porosity]}
-                                              for i in res.porosity.interfaces],
-              "consolidation": {"bc": job.boundary.bc, "stage": consolidation_stage_text(job.boundary.bc), "converged": rep.converged, "steps": rep.steps,
+              "checksum": sim.checksum(), "specimen_log": specimen["log"],
+              "zone_porosity_after_generation": specimen["zone_porosity"],
+              "interfaces_after_generation": specimen["interfaces"],
+              "consolidation": {"bc": bd.bc, "stage": consolidation_stage_text(bd.bc),
+                                "converged": rep.converged, "steps": rep.steps,
                                 "wall_stress_Pa": rep.wall_stress, "target_Pa": rep.target,
                                 "porosity": rep.porosity, "void_ratio": rep.void_ratio,
                                 "relative_density": rep.relative_density, "coordination": rep.coordination,
                                 "unbalanced_ratio": rep.unbalanced_ratio},
-              "seconds": time.perf_counter() - t0, "checkpoint": path, "interrupted": flag.signum is not None}
+              "seconds": time.perf_counter() - t0, "checkpoint": path, "interrupted": flag.signum is not None,
+              "resumed_from": None if resume is None else resume[0]}
     if sim.domain.rank == 0:
         with open(os.path.join(out_dir, f"{job.name}_consolidation.json"), "w") as f:
             json.dump(report, f, indent=1, default=float)
-    return sim, res, rep, report
+    return sim, specimen, rep, report
+
+
+def report_from_dict(d: dict):
+    """A ConsolidationReport from the "consolidation" entry of <name>_consolidation.json (a resumed run)."""
+    from vcc.chamber.consolidate import ConsolidationReport
+
+    return ConsolidationReport(d["bc"], int(d["steps"]), bool(d["converged"]), dict(d["wall_stress_Pa"]),
+                               dict(d["target_Pa"]), float(d["porosity"]), float(d["void_ratio"]),
+                               float(d["relative_density"]), float(d["coordination"]), float(d["unbalanced_ratio"]),
+                               0.0)
 
 
 def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float = 360.0, wall_contact=None,
@@ -113,11 +156,20 @@ def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float
     from vcc.io.checkpoint import read_checkpoint, restart
     from vcc.chamber.consolidate import attach_to_walls
 
+    from vcc.lab.servo import FixedWall
+
     ck = read_checkpoint(path)
     walls = ck.make_walls(without_controllers=True)
     r_min = float(ck.particles["radius"].min())
     attach_to_walls(walls, bc, sigma_v, sigma_h, sector, 1e-4 * r_min / float(ck.settings["dt"]),
                     tolerance=tolerance)
+    for w, rec in zip(walls, ck.walls):
+        # a wall held still when the checkpoint was taken (the top plate during penetration) stays held
+        if rec.get("controller_class") == "FixedWall" and w.controller is not None \
+                and not isinstance(w.controller, FixedWall):
+            area_fn = getattr(w.controller, "area_fn", None)
+            w.controller = FixedWall(area_fn=area_fn) if area_fn is not None else FixedWall(
+                area=getattr(w.controller, "area", None))
     for w in walls:
         if cone_contacts and w.name in cone_contacts:
             w.contact = cone_contacts[w.name]

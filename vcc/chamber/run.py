@@ -18,7 +18,7 @@ import time
 import numpy as np
 
 from vcc.chamber.prepare import run_consolidation
-from vcc.chamber.penetrate import penetrate, penetrometer_from_job
+from vcc.chamber.penetrate import penetrate, penetrometer_from_job, penetrometer_walls
 
 
 def _grid(job):
@@ -48,6 +48,27 @@ def _fields(sim, r_edges, nz, sector, bottom, top):
     return out
 
 
+def _save_partial(sim, path, snapshot, fields) -> None:
+    """Rank 0: a particle snapshot and a field dict into ``path`` (npz, written to a temp file and renamed)."""
+    if sim.domain.rank != 0:
+        return
+    arrays = {f"snap/{k}": v for k, v in (snapshot or {}).items()}
+    arrays.update({f"field/{k}": np.asarray(v) for k, v in (fields or {}).items()})
+    tmp = path + ".tmp.npz"
+    np.savez(tmp, **arrays)
+    os.replace(tmp, path)
+
+
+def _load_partial(sim, path):
+    """(snapshot, fields) saved by _save_partial (rank 0; None, None elsewhere)."""
+    if sim.domain.rank != 0:
+        return None, None
+    with np.load(path) as z:
+        snap = {k[5:]: z[k] for k in z.files if k.startswith("snap/")}
+        fields = {k[6:]: z[k] for k in z.files if k.startswith("field/")}
+    return snap or None, fields or None
+
+
 def correlation_for(job, rep) -> dict:
     """Expected chamber qc of Ticino sand at the consolidated stresses and density (REFERENCE §3)."""
     from vcc.analysis import ticino
@@ -74,32 +95,68 @@ def correlation_for(job, rep) -> dict:
 
 
 def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool = True,
-            pictures: bool = True) -> dict:
-    """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0)."""
+            pictures: bool = True, resume: bool = False) -> dict:
+    """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0).
+
+    Checkpoints every ``run.checkpoint_every`` steps in every stage (vcc.chamber.checkpoints). ``resume``:
+    continue from the newest valid one in ``out_dir`` (on any rank count; the same bits as the
+    uninterrupted run); with none there, start from the beginning."""
     from cone import steady_state
 
+    from vcc.chamber.checkpoints import JobCheckpoints, newest_checkpoint
+    from vcc.chamber.prepare import report_from_dict, restart_chamber
     from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
     from vcc.chamber.results import write_results
 
     t0 = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
-    sim, res, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress)
-    lead = sim.domain.rank == 0
-    t_cons = time.perf_counter() - t0
-    if report["interrupted"]:
-        return {"interrupted": True, "stage": "consolidation", "checkpoint": report["checkpoint"]}
-    snapshots = {"consolidated": _snapshot(sim)}
+    checkpoints = JobCheckpoints(out_dir, job.name, job.run.checkpoint_every)
+    ck_path, ck = newest_checkpoint(out_dir, job.name, verbose=verbose) if resume else (None, None)
+    stage = ck.stage.get("stage") if ck is not None else None
+    if verbose and resume:
+        print(f"vcc run: resuming from {ck_path} (stage {stage}, step {ck.step})" if ck is not None else
+              f"vcc run: no valid checkpoint of {job.name} in {out_dir}: starting from the beginning")
     pen = penetrometer_from_job(job)
     sector = math.degrees(job.chamber.sector)
+    partial = os.path.join(out_dir, f"{job.name}_partial_{{}}.npz")
+    if stage == "penetrate":
+        bd = job.boundary
+        cone_contacts = {w.name: w.contact for w in penetrometer_walls(pen, (0.0, 0.0, 0.0), job.contact_model())}
+        sim = restart_chamber(ck_path, job.contact_model(), bd.bc, bd.sigma_v, bd.sigma_h, sector,
+                              wall_contact=job.wall_contact_model(), cone_contacts=cone_contacts, domain=domain,
+                              tolerance=job.consolidation.stress_tolerance, verbose=verbose)
+        checkpoints.last = sim.step_count
+        with open(os.path.join(out_dir, f"{job.name}_consolidation.json")) as fh:
+            report = json.load(fh)
+        rep = report_from_dict(report["consolidation"])
+    else:
+        sim, _, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress,
+                                                checkpoints=checkpoints, resume=(ck_path, ck) if ck else None)
+        if report["interrupted"]:
+            return {"interrupted": True, "stage": "consolidation", "checkpoint": report["checkpoint"]}
+        _save_partial(sim, partial.format("consolidated"), _snapshot(sim), None)
+    lead = sim.domain.rank == 0
+    t_cons = time.perf_counter() - t0
+    snapshots = {"consolidated": _load_partial(sim, partial.format("consolidated"))[0]}
+    fields_done = {}
+    if stage == "penetrate":
+        for label in ck.stage.get("fields_done", []):
+            snapshots[label], fields_done[label] = _load_partial(sim, partial.format(label))
     r_edges, nz, d50_0 = _grid(job)
     planes = {w.name: w for w in sim.walls}
     bottom, top = planes["bottom"], planes["top"]
     depths = job.cone.field_depths or (0.5 * job.cone.depth,)
 
     def fields_fn(s, label):
+        f = _fields(s, r_edges, nz, sector, bottom, top)
         if label != "end":
             snapshots[label] = _snapshot(s)
-        return _fields(s, r_edges, nz, sector, bottom, top)
+            # kept beside the checkpoints: a resumed run gets them back (only rank 0 holds them)
+            _save_partial(s, partial.format(label), snapshots[label], f)
+            stage_record["fields_done"].append(label)
+        return f
+
+    stage_record = {"fields_done": list(fields_done)}
 
     final = os.path.join(out_dir, f"{job.name}_final.h5")
     flag = install_signal_checkpoint(sim, final)
@@ -109,7 +166,9 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
                        field_depths=depths, fields_fn=fields_fn, progress=progress,
                        stop=lambda: sim.domain.any(flag.signum is not None), d50_near=d50_0,
                        mean_stress=p_mean, density=job.sand.density * job.run.density_scale,
-                       hold_top=job.boundary.top_during_penetration == "fixed")
+                       hold_top=job.boundary.top_during_penetration == "fixed", checkpoints=checkpoints,
+                       stage_record=stage_record, resume=ck.stage["state"] if stage == "penetrate" else None,
+                       fields_done=fields_done)
     finally:
         flag.restore()
     write_checkpoint(sim, final)

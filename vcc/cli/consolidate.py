@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     sim, res, rep, report = run_consolidation(job, args.out, domain=domain, verbose=lead, progress=bar)
     bar.close()
     if lead:
-        for line in res.log:
+        for line in res["log"]:
             print("vcc: " + line)
         print(rep.summary())
         print(f"vcc: {sim.n_global} grains on {sim.domain.size} rank(s), {report['seconds']:.1f} s; checkpoint "

@@ -25,6 +25,9 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--out", default="out", help="output folder (default ./out)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--no-pictures", action="store_true", help="results file only (no PNG/VTK)")
+    r.add_argument("--resume", action="store_true", help="continue from the newest valid checkpoint in OUT "
+                   "(OUT/<name>_checkpoint_<step>.h5, written every run.checkpoint_every steps; any rank count): "
+                   "the same bits as the uninterrupted run")
     return r
 
 
@@ -52,7 +55,8 @@ def main(argv=None) -> int:
     if lead and long:
         print(f"vcc run: warning: {long}", file=sys.stderr)
     bar = ProgressBar(enabled=lead and not args.quiet)
-    summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures)
+    summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures,
+                      resume=args.resume)
     bar.close()
     if lead:
         print_summary(summary)

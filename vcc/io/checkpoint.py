@@ -190,8 +190,12 @@ def _gather(domain, obj):
     return out if domain.rank == 0 else None
 
 
-def write_checkpoint(sim, path: str) -> str:
+def write_checkpoint(sim, path: str, stage: dict | None = None) -> str:
     """Collective: write the whole run state to ``path`` (rank 0 writes) and return the path on every rank.
+
+    ``stage``: optional JSON-serialisable record of the caller's progress (which stage of a job, its loop
+    counters and series so far; rank 0's is written), stored as the dataset ``stage`` and covered by its own
+    SHA-256; ``Checkpoint.stage`` gives it back (None when absent).
 
     Written to ``path + '.tmp'``, flushed, marked complete, fsynced, then renamed over ``path``: a write
     killed half way never leaves a half file under the real name. A failure on rank 0 raises on every rank.
@@ -201,7 +205,7 @@ def write_checkpoint(sim, path: str) -> str:
     error = None
     if sim.domain.rank == 0:
         try:
-            _write_file(sim, path, parts)
+            _write_file(sim, path, parts, stage)
         except Exception as exc:  # noqa: BLE001 - reported on every rank below
             error = f"checkpoint {path} could not be written: {type(exc).__name__}: {exc}"
     errors = [e for e in sim.domain.allgather(error) if e]
@@ -210,7 +214,7 @@ def write_checkpoint(sim, path: str) -> str:
     return path
 
 
-def _write_file(sim, path: str, parts: list) -> None:
+def _write_file(sim, path: str, parts: list, stage: dict | None = None) -> None:
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     order = np.argsort(cat["gid"], kind="stable")
     particles = {k: cat[k][order] for k in list(PARTICLE_FIELDS) + list(WALL_HISTORY)}
@@ -225,7 +229,7 @@ def _write_file(sim, path: str, parts: list) -> None:
 
     tmp = path + ".tmp"
     try:
-        _write_tmp(sim, tmp, datasets, walls, len(order), len(keys))
+        _write_tmp(sim, tmp, datasets, walls, len(order), len(keys), stage)
         with open(tmp, "rb+") as fh:
             os.fsync(fh.fileno())
         os.replace(tmp, path)
@@ -235,7 +239,8 @@ def _write_file(sim, path: str, parts: list) -> None:
         raise
 
 
-def _write_tmp(sim, tmp: str, datasets: dict, walls: list, n_particles: int, n_pairs: int) -> None:
+def _write_tmp(sim, tmp: str, datasets: dict, walls: list, n_particles: int, n_pairs: int,
+               stage: dict | None = None) -> None:
     with h5py.File(tmp, "w") as f:
         a = f.attrs
         a["format"] = FORMAT
@@ -275,6 +280,10 @@ def _write_tmp(sim, tmp: str, datasets: dict, walls: list, n_particles: int, n_p
             wg.attrs["units"] = _json({"point": "m", "velocity": "m/s", "normal_speed": "m/s", "radius": "m",
                                        "span": "m", "reading_force": "N", "reading_stiffness": "N/m",
                                        "reading_normal_force": "N"})
+        if stage is not None:
+            text = _json(stage)
+            f.create_dataset("stage", data=text)
+            a["stage_sha256"] = hashlib.sha256(text.encode()).hexdigest()
         a["sha256"] = _digest(datasets)
         f.flush()
         a["complete"] = 1          # last: a file without it was never finished
@@ -302,6 +311,7 @@ class Checkpoint:
     wall_params: np.ndarray
     box: dict | None = None    # lo, hi, periodic
     attrs: dict = field(default_factory=dict)
+    stage: dict | None = None  # the writer's progress record (write_checkpoint(..., stage=))
 
     def __len__(self):
         return len(self.particles["gid"])
@@ -441,6 +451,12 @@ def _read_open(path: str, f) -> Checkpoint:
         if rec["class"] not in WALL_CLASSES:
             raise _refuse(path, f"wall {k} has unknown class {rec['class']!r}")
         walls.append(rec)
+    stage = None
+    if "stage" in f:
+        text = _attr_str(f["stage"][()])
+        if "stage_sha256" not in a or _attr_str(a["stage_sha256"]) != hashlib.sha256(text.encode()).hexdigest():
+            raise _refuse(path, "the stage record does not match its stored SHA-256 (corrupt)")
+        stage = json.loads(text)
     box = None
     if "box_lo" in a:
         box = {"lo": np.asarray(a["box_lo"], float), "hi": np.asarray(a["box_hi"], float),
@@ -452,7 +468,7 @@ def _read_open(path: str, f) -> Checkpoint:
         contacts={k.split("/")[1]: v for k, v in datasets.items() if k.startswith("contacts/")},
         walls=walls, settings=json.loads(_attr_str(a["settings"])), contact=json.loads(_attr_str(a["contact"])),
         contact_params=np.asarray(a["contact_params"], float), wall_params=np.asarray(a["wall_params"], float),
-        box=box,
+        box=box, stage=stage,
         attrs={k: (_attr_str(v) if isinstance(v, (bytes, str)) else v) for k, v in a.items()})
 
 
