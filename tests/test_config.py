@@ -397,7 +397,6 @@ def test_jobs_readme_schema_tables_are_generated_from_the_schema():
 # keys that no code reads yet, each with the issue that makes it read (the test fails once one is read: then
 # take it off this list)
 KNOWN_UNREAD = {
-    "run.checkpoint_every": "issue #12: periodic checkpoints during the run",
 }
 
 

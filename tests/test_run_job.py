@@ -110,3 +110,48 @@ def test_two_ranks_give_the_same_numbers(serial, tmp_path):
                                           err_msg=name)
         for name in a["fields/end"]:
             np.testing.assert_array_equal(a["fields/end"][name][()], b["fields/end"][name][()], err_msg=name)
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_a_run_killed_mid_penetration_resumes_on_two_ranks_with_the_same_bits(serial, tmp_path):
+    """`vcc run` with checkpoints every 5,000 steps, SIGKILLed as soon as a penetration checkpoint exists,
+    then `mpiexec -n 2 vcc run --resume`: the final state checksum, the steady qc and the whole qc series are
+    the uninterrupted 1-rank run's, bit for bit."""
+    import h5py
+    import signal
+    import time
+
+    from vcc.chamber.checkpoints import newest_checkpoint
+    _, _, s1 = serial
+    job = tmp_path / "tiny_chamber.toml"
+    job.write_text(TINY.read_text().replace("[run]\n", "[run]\ncheckpoint_every = 5000\n", 1))
+    out = tmp_path / "out"
+    out.mkdir()
+    proc = subprocess.Popen([sys.executable, "-m", "vcc.cli.main", "run", str(job), "--out", str(out), "--quiet",
+                             "--no-pictures"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=ENV)
+    stage, t_end = None, time.time() + 1200
+    while proc.poll() is None and time.time() < t_end:
+        _, ck = newest_checkpoint(str(out), "tiny_chamber")
+        if ck is not None and ck.stage["stage"] == "penetrate":
+            proc.send_signal(signal.SIGKILL)
+            stage = "penetrate"
+            break
+        time.sleep(0.2)
+    proc.wait(timeout=60)
+    assert stage == "penetrate", ("no penetration checkpoint before the run ended", proc.stderr.read()[-2000:])
+    assert proc.returncode == -signal.SIGKILL
+    assert not (out / "tiny_chamber_summary.json").exists()
+    cmd = [mpiexec(), "--oversubscribe", "-n", "2", sys.executable, "-m", "vcc.cli.main", "run", str(job), "--out",
+           str(out), "--quiet", "--no-pictures", "--resume"]
+    res = subprocess.run(cmd, capture_output=True, text=True, timeout=1200, env=ENV)
+    assert res.returncode == 0, res.stdout[-2000:] + res.stderr[-3000:]
+    assert "resuming from" in res.stdout and "stage penetrate" in res.stdout
+    s2 = json.loads((out / "tiny_chamber_summary.json").read_text())
+    assert s2["ranks"] == 2
+    assert s2["checksum"] == s1["checksum"]
+    assert s2["steady"] == s1["steady"]
+    with h5py.File(serial[0] / "tiny_chamber_results.h5") as a, h5py.File(out / "tiny_chamber_results.h5") as b:
+        for name in a["penetration/series"]:
+            np.testing.assert_array_equal(a["penetration/series"][name][()], b["penetration/series"][name][()],
+                                          err_msg=name)

@@ -46,6 +46,7 @@ DIMENSIONS: dict[str, tuple[tuple[int, int, int, int], str, str]] = {
     "angle": ((0, 0, 0, 1), "rad", "60 deg"),
     "time": ((0, 0, 1, 0), "s", "0.001 s"),
     "rate": ((0, 0, -1, 0), "1/s", "10 1/s"),
+    "acceleration": ((1, 0, -2, 0), "m/s^2", "9.81 m/s^2"),
 }
 # names for units of other dimensions, to say what a wrong unit is
 _OTHER_DIMENSIONS = {
@@ -55,7 +56,6 @@ _OTHER_DIMENSIONS = {
     (-2, 1, -2, 0): "unit weight",
     (2, 0, 0, 0): "area",
     (3, 0, 0, 0): "volume",
-    (1, 0, -2, 0): "acceleration",
 }
 
 # symbol: (numerator, denominator, exponents, prefix allowed). value_SI = value * num / den, so that

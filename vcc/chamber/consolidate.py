@@ -149,7 +149,8 @@ def chamber_volume(sim, sector: float = 360.0) -> float:
 def consolidate(sim, bc: str, sigma_v: float | None, sigma_h: float | None, emin: float, emax: float,
                 sector: float = 360.0, tolerance: float = 0.01, unbalanced: float = 1e-2, check_every: int = 200,
                 max_steps: int = 500_000, hold_checks: int = 3, max_speed: float | None = None,
-                progress=None, stop=None, on_check=None, resume: dict | None = None) -> ConsolidationReport:
+                progress=None, stop=None, on_check=None, resume: dict | None = None,
+                bottom_surcharge: float = 0.0) -> ConsolidationReport:
     """Run until the stress targets and the unbalanced-force ratio hold; see the module docstring.
 
     stop: optional collective callable checked after each check interval (e.g. a signal flag agreed by all
@@ -157,13 +158,16 @@ def consolidate(sim, bc: str, sigma_v: float | None, sigma_h: float | None, emin
     on_check(sim, state): called after each check interval with the loop's state (JSON-able: what
     ``resume`` takes), e.g. to write a checkpoint on schedule. resume: that state, to continue a run
     restarted from such a checkpoint: the walls keep the controllers (and servo state) the restart gave
-    them instead of new ones.
+    them instead of new ones. bottom_surcharge [Pa]: added to the bottom plate's target (under gravity the
+    base carries sigma_v plus the specimen's weight over its area; the top plate gets sigma_v).
     """
     if bc not in BOUNDARY_CONDITIONS:
         raise ValueError(f"boundary.bc = {bc!r} is not allowed: one of {sorted(BOUNDARY_CONDITIONS)}")
     t0 = time.perf_counter()
     if resume is None:
         ctl = attach_boundary(sim, bc, sigma_v, sigma_h, sector, max_speed, tolerance=tolerance)
+        if bottom_surcharge and isinstance(ctl["bottom"], StressServo):
+            ctl["bottom"].target_stress += float(bottom_surcharge)
     else:
         bottom, top, rings = _walls(sim)
         ctl = {w.name: w.controller for w in (bottom, top, *rings)}

@@ -390,12 +390,17 @@ class Run(_Section):
     SECTION = "run"
     dt_safety: float = _f("number", 0.2, doc="time step / critical time step [-]", gt=0.0, le=1.0)
     output_every: int = _f("int", 1000, doc="write cone and wall forces every this many steps [-]", ge=1)
-    checkpoint_every: int = _f("int", 100_000, doc="write a restart file every this many steps [-]", ge=1)
+    checkpoint_every: int = _f("int", 100_000, doc="a checkpoint <name>_checkpoint_<step>.h5 every this many "
+                               "steps, in every stage; vcc run --resume continues from the newest [-]", ge=1)
     seed: int = _f("int", 0, doc="random seed of the specimen [-]", ge=0)
     density_scale: float = _f("number", 1.0, doc="multiply grain masses and inertias by this (a larger stable "
                               "time step; raises the inertial number by its square root) [-]", gt=0.0)
     field_cell: float | None = _f("length", None, doc="(r, z) cell size of the stress fields [m] (default: 2 "
                                   "zone-0 D50)", gt=0.0)
+    gravity: float = _f("acceleration", 0.0, doc="gravity along -z [m/s^2] on the true grain masses (divided by "
+                        "density_scale, so the self-weight is the real one); 0: off, as the shipped jobs: the "
+                        "chamber's stresses are imposed by its walls (~16 kPa of self-weight over 1 m)",
+                        ge=0.0, le=100.0)
 
 
 SECTIONS: dict[str, type] = {

@@ -84,12 +84,28 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     if checkpoints is None:
         checkpoints = JobCheckpoints(out_dir, job.name, job.run.checkpoint_every)
     bd = job.boundary
-    if resume is None:
+    stage = None if resume is None else resume[1].stage.get("stage")
+    if stage in (None, "generate"):
+        gen_resume = None
+        if stage == "generate":
+            from vcc.chamber.specimen import generation_contact
+            from vcc.io.checkpoint import restart
+
+            record = resume[1].stage["state"]
+            model = generation_contact(job.contact_model(), job.consolidation.generation_friction, record["phase"])
+            gen_resume = (restart(resume[0], model, wall_contact=job.wall_contact_model(), domain=domain,
+                                  verbose=verbose, strict=True), record)
+            checkpoints.last = max(checkpoints.last, gen_resume[0].step_count)
+
+        def on_stage(s, record):
+            checkpoints.maybe(s, lambda: {"stage": "generate", "state": record()})
+
         res = generate(spec, job.contact_model(), dt_safety=job.run.dt_safety, n_rings=bd.rings,
                        local_damping=job.contact.local_damping, domain=domain, verbose=verbose, progress=progress,
                        shape=shape_assigner(job), wall_contact=job.wall_contact_model(), rotation=job.shape.rotation,
                        friction_during=job.consolidation.generation_friction, density_scale=job.run.density_scale,
-                       time_step_contacts=time_step_contacts(job))
+                       time_step_contacts=time_step_contacts(job), checkpoint=on_stage, resume=gen_resume,
+                       gravity=job.run.gravity)
         sim = res.sim
         specimen = _specimen_record(res)
         state = None
@@ -105,6 +121,14 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     path = os.path.join(out_dir, f"{job.name}_consolidated.h5")
     flag = install_signal_checkpoint(sim, path)
 
+    surcharge = 0.0
+    if job.run.gravity > 0:
+        # the specimen's true weight (masses scaled, gravity divided by the same scale) over the base
+        st = sim.state
+        weight = job.run.gravity * sim.domain.sum_exact(st.mass[: st.n_local]) / job.run.density_scale
+        radii = [w.radius for w in sim.walls if w.name.startswith("ring")]
+        surcharge = weight / (math.pi * (sum(radii) / len(radii)) ** 2 * spec.sector / 360.0)
+
     def on_check(s, st):
         checkpoints.maybe(s, lambda: {"stage": "consolidate", "specimen": specimen, "state": st})
 
@@ -113,7 +137,8 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
         rep = consolidate(sim, "BC1", bd.sigma_v, bd.sigma_h, job.sand.emin,
                           job.sand.emax, sector=spec.sector, tolerance=job.consolidation.stress_tolerance,
                           unbalanced=job.consolidation.unbalanced_force_ratio, progress=progress,
-                          stop=lambda: sim.domain.any(flag.signum is not None), on_check=on_check, resume=state)
+                          stop=lambda: sim.domain.any(flag.signum is not None), on_check=on_check, resume=state,
+                          bottom_surcharge=surcharge)
     finally:
         flag.restore()
     if flag.signum is None:              # an interrupted consolidation goes on under BC1 when resumed
@@ -128,7 +153,11 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
                                 "wall_stress_Pa": rep.wall_stress, "target_Pa": rep.target,
                                 "porosity": rep.porosity, "void_ratio": rep.void_ratio,
                                 "relative_density": rep.relative_density, "coordination": rep.coordination,
-                                "unbalanced_ratio": rep.unbalanced_ratio},
+                                "unbalanced_ratio": rep.unbalanced_ratio,
+                                # BC1 wants sigma_h uniform along the height: each ring's own servo and stress
+                                "sigma_h_per_ring_Pa": [v for k, v in sorted(rep.wall_stress.items(), key=lambda kv: (len(kv[0]), kv[0]))
+                                                        if k.startswith("ring")],
+                                "gravity": job.run.gravity, "bottom_surcharge_Pa": surcharge},
               "seconds": time.perf_counter() - t0, "checkpoint": path, "interrupted": flag.signum is not None,
               "resumed_from": None if resume is None else resume[0]}
     if sim.domain.rank == 0:

@@ -137,6 +137,14 @@ class SpecimenResult:
     log: list = field(default_factory=list)
 
 
+def generation_contact(contact: ContactModel, friction_during: float, phase: str) -> ContactModel:
+    """The grains' contact model in a phase of generate(): reduced friction while expanding and compressing,
+    the job's own while settling."""
+    if phase in ("expand", "compress"):
+        return ContactModel(contact.law, friction_during, contact.damping, contact.rolling)
+    return contact
+
+
 def chamber_volume(spec: SpecimenSpec, walls) -> float:
     """Volume [m^3] enclosed by the plates and the lateral wall (sector fraction included)."""
     height = walls[1].point[2] - walls[0].point[2]
@@ -149,7 +157,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              min_growth: float = 1e-3, max_stall: int = 20, loosen: float = 0.06, strain_per_step: float = 2e-6, domain=None,
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
              rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
-             checkpoint=None) -> SpecimenResult:
+             checkpoint=None, resume=None, settle_chunk: int = 500, gravity: float = 0.0) -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
@@ -157,103 +165,133 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     {label: ContactModel} of every contact the run will meet after generation (grain, walls, the
     penetrometer): the time step set after the expansion is vcc.engine.timestep.stable_time_step of them on
     the final radii, the figure `vcc check` prints (default: the grain and wall contacts only).
-    checkpoint: optional callable(sim, stage, state) called between stages (vcc.chamber.prepare's schedule).
+    checkpoint: optional callable(sim, record) called at every safe point (a stage of the expansion, a chunk
+    of the compression, ``settle_chunk`` steps of the settling); ``record()`` gives the phase and its
+    counters (what ``resume`` takes), for a checkpoint on schedule (vcc.chamber.prepare). resume: (sim,
+    record) with sim restarted from such a checkpoint with ``generation_contact(contact, friction_during,
+    record["phase"])``: generation goes on from there, bit for bit. gravity: [m/s^2] along -z on the true
+    masses (0: none), from the start, so that the specimen is made under its own weight.
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
     frac = spec.sector / 360.0
     sample = sample_specimen_radii(spec.gsd, spec.zones, spec.height * frac, spec.porosity, rng)
     radii, zone = sample.radii, sample.zone
-    # lay the grains out in a chamber stretched so that the target's solid volume gives porosity + loosen
-    stretch = ((1.0 - spec.porosity) / (1.0 - spec.porosity - loosen)) ** (1.0 / 3.0)
-    loose = SpecimenSpec(spec.chamber_radius * stretch, spec.height * stretch,
-                         MultiScaleZones(tuple(type(z)(z.outer_radius * stretch, z.factor) for z in spec.zones.zones),
-                                         spec.zones.centre), spec.gsd, spec.porosity, spec.density, spec.sector,
-                         spec.seed)
-    x, shrink, spacing = lattice_positions(loose, radii, zone, rng)
-    shrink = min(shrink, 0.999)
-    parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone)
-    walls = chamber_walls(loose, n_rings)
-    probe = ContactModel(contact.law, friction_during, contact.damping, contact.rolling)
-    m_min = float((4.0 / 3.0 * math.pi * (radii * shrink) ** 3 * spec.density).min()) * density_scale
-    dt = dt_safety * probe.critical_time_step(m_min, float(radii.min() * shrink), float(radii.max()),
-                                              0.4 * m_min * float(radii.min() * shrink) ** 2, spec.density)
     if rotation is None:
         rotation = "resisted" if contact.rolling is not None else "free"
-    settings = RunSettings(dt=dt, rotation=rotation, local_damping=local_damping,
-                           skin=0.2 * float(radii.min()), density_scale=density_scale)
-    v = np.zeros_like(x)
-    psi, mu_r = (1.0, 0.0) if shape is None else shape(2.0 * radii, rng)
-    parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone, v=v, psi=psi, mu_r=mu_r)
-    wc = probe.frictionless() if wall_contact is None else wall_contact
-    sim = Simulation(parts, probe, settings, walls=walls, wall_contact=wc, domain=domain, verbose=verbose)
-    # grow fast while the grains are apart, then by small steps so that no stage pushes overlaps beyond
-    # max_overlap (a stage's growth becomes overlap at once: energy injected without time to relax)
-    log = []
-    total = 1.0 / shrink
-    grown = 1.0
-    k = 0
-    stalled = 0
-    while grown < total * (1.0 - 1e-12) and k < max_stages:
-        ov = max_overlap_ratio(sim)
-        room = max_overlap - ov
-        if room <= 0.0 and stalled < max_stall:
-            # overlaps above the limit: let the packing relax before growing again
-            stalled += 1
+    wc = contact.with_friction(friction_during).frictionless() if wall_contact is None else wall_contact
+
+    def save(sim, state):
+        if checkpoint is not None:
+            checkpoint(sim, lambda: {"phase": state[0], "counters": state[1], "total": total, "log": log})
+
+    if resume is None:
+        # lay the grains out in a chamber stretched so that the target's solid volume gives porosity + loosen
+        stretch = ((1.0 - spec.porosity) / (1.0 - spec.porosity - loosen)) ** (1.0 / 3.0)
+        loose = SpecimenSpec(spec.chamber_radius * stretch, spec.height * stretch,
+                             MultiScaleZones(tuple(type(z)(z.outer_radius * stretch, z.factor) for z in spec.zones.zones),
+                                             spec.zones.centre), spec.gsd, spec.porosity, spec.density, spec.sector,
+                             spec.seed)
+        x, shrink, spacing = lattice_positions(loose, radii, zone, rng)
+        shrink = min(shrink, 0.999)
+        walls = chamber_walls(loose, n_rings)
+        probe = generation_contact(contact, friction_during, "expand")
+        m_min = float((4.0 / 3.0 * math.pi * (radii * shrink) ** 3 * spec.density).min()) * density_scale
+        dt = dt_safety * probe.critical_time_step(m_min, float(radii.min() * shrink), float(radii.max()),
+                                                  0.4 * m_min * float(radii.min() * shrink) ** 2, spec.density)
+        # gravity acts on the scaled masses: divided by the scale, the weight is the true one
+        settings = RunSettings(dt=dt, rotation=rotation, local_damping=local_damping,
+                               skin=0.2 * float(radii.min()), density_scale=density_scale,
+                               gravity=(0.0, 0.0, -gravity / density_scale))
+        v = np.zeros_like(x)
+        psi, mu_r = (1.0, 0.0) if shape is None else shape(2.0 * radii, rng)
+        parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone, v=v, psi=psi, mu_r=mu_r)
+        sim = Simulation(parts, probe, settings, walls=walls, wall_contact=wc, domain=domain, verbose=verbose)
+        log = []
+        total = 1.0 / shrink
+        phase, counters = "expand", {"grown": 1.0, "k": 0, "stalled": 0}
+    else:
+        # a simulation restarted from a generation checkpoint (generation_contact gives its contact model)
+        sim, st = resume
+        walls = sim.walls
+        log, total = list(st["log"]), float(st["total"])
+        phase, counters = st["phase"], dict(st["counters"])
+    top, rings = walls[1], [w for w in walls if isinstance(w, CylinderWall)]
+    s = sim.state
+    if phase == "expand":
+        # grow fast while the grains are apart, then by small steps so that no stage pushes overlaps beyond
+        # max_overlap (a stage's growth becomes overlap at once: energy injected without time to relax)
+        grown, k, stalled = float(counters["grown"]), int(counters["k"]), int(counters["stalled"])
+        while grown < total * (1.0 - 1e-12) and k < max_stages:
+            ov = max_overlap_ratio(sim)
+            room = max_overlap - ov
+            if room <= 0.0 and stalled < max_stall:
+                # overlaps above the limit: let the packing relax before growing again
+                stalled += 1
+                sim.run(steps_per_stage)
+                k += 1
+                save(sim, ("expand", {"grown": grown, "k": k, "stalled": stalled}))
+                continue
+            stalled = 0
+            g = min(1.0 + max(0.5 * room, min_growth), 1.0 + max_growth, total / grown)
+            sim.scale_radii(g)
+            grown *= g
             sim.run(steps_per_stage)
             k += 1
-            continue
-        stalled = 0
-        g = min(1.0 + max(0.5 * room, min_growth), 1.0 + max_growth, total / grown)
-        sim.scale_radii(g)
-        grown *= g
-        sim.run(steps_per_stage)
-        k += 1
-        if progress:
-            progress("generate", grown / total, 1.0)
-    if grown < total * (1.0 - 1e-12):
-        raise RuntimeError(f"radius expansion stopped after {k} stages at {grown / total:.3f} of the final radii: "
-                           "the packing jams before its target; loosen the target porosity or give more stages")
-    log.append(f"radius expansion: {k} stages, final max overlap {max_overlap_ratio(sim):.4f} x radius")
-    # exact final radii (no accumulated rounding of the growth factor)
-    s = sim.state
-    n = s.n_local
-    target = radii[s.gid[:n] - 1]
-    sim.scale_radii(target / s.radius[:n])
-    # the grains are at their final (larger, heavier) size: the stable time step is longer; every contact of
-    # the run (the penetrometer's too) from here on, so that the dt of vcc check is the dt run
-    contacts = time_step_contacts or {"grain contact": contact, "wall": wc}
-    ts = stable_time_step(dt_safety, contacts, radii, spec.density, density_scale, rotates=rotation != "fixed")
-    sim.set_time_step(ts.dt)
-    log.append(f"time step {sim.dt:.4g} s after expansion ({dt_safety} x critical {ts.critical:.4g} s, "
-               f"{ts.governed_by})")
+            if progress:
+                progress("generate", grown / total, 1.0)
+            save(sim, ("expand", {"grown": grown, "k": k, "stalled": stalled}))
+        if grown < total * (1.0 - 1e-12):
+            raise RuntimeError(f"radius expansion stopped after {k} stages at {grown / total:.3f} of the final radii: "
+                               "the packing jams before its target; loosen the target porosity or give more stages")
+        log.append(f"radius expansion: {k} stages, final max overlap {max_overlap_ratio(sim):.4f} x radius")
+        # exact final radii (no accumulated rounding of the growth factor)
+        n = s.n_local
+        target = radii[s.gid[:n] - 1]
+        sim.scale_radii(target / s.radius[:n])
+        # the grains are at their final (larger, heavier) size: the stable time step is longer; every contact of
+        # the run (the penetrometer's too) from here on, so that the dt of vcc check is the dt run
+        contacts = time_step_contacts or {"grain contact": contact, "wall": wc}
+        ts = stable_time_step(dt_safety, contacts, radii, spec.density, density_scale, rotates=rotation != "fixed")
+        sim.set_time_step(ts.dt)
+        log.append(f"time step {sim.dt:.4g} s after expansion ({dt_safety} x critical {ts.critical:.4g} s, "
+                   f"{ts.governed_by})")
+        phase = "compress"
     # isotropic compression to the target porosity (exact: from the chamber's volume)
     solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
-    v_target = solid / (1.0 - spec.porosity)
-    rate = strain_per_step / sim.dt                              # [1/s]
-    top, rings = walls[1], [w for w in walls if isinstance(w, CylinderWall)]
-    chunk = 100
-    for _ in range(100_000):
-        if chamber_volume(spec, walls) <= v_target * (1.0 + 1e-9):   # the last chunk ends on it to round-off
-            break
-        height = top.point[2] - walls[0].point[2]
-        # remaining volumetric strain over 3 axes -> steps at this rate (at least one chunk)
-        remaining = 1.0 - (v_target / chamber_volume(spec, walls)) ** (1.0 / 3.0)
-        steps = int(max(1, min(chunk, math.ceil(remaining / strain_per_step))))
-        top.normal_speed = rate * height * min(1.0, remaining / (steps * strain_per_step))
+    if phase == "compress":
+        v_target = solid / (1.0 - spec.porosity)
+        rate = strain_per_step / sim.dt                              # [1/s]
+        chunk = 100
+        for _ in range(100_000):
+            if chamber_volume(spec, walls) <= v_target * (1.0 + 1e-9):   # the last chunk ends on it to round-off
+                break
+            height = top.point[2] - walls[0].point[2]
+            # remaining volumetric strain over 3 axes -> steps at this rate (at least one chunk)
+            remaining = 1.0 - (v_target / chamber_volume(spec, walls)) ** (1.0 / 3.0)
+            steps = int(max(1, min(chunk, math.ceil(remaining / strain_per_step))))
+            top.normal_speed = rate * height * min(1.0, remaining / (steps * strain_per_step))
+            for ring in rings:
+                ring.normal_speed = -rate * ring.radius * min(1.0, remaining / (steps * strain_per_step))
+            sim.run(steps)
+            if progress:
+                progress("compress", v_target / chamber_volume(spec, walls), 1.0)
+            # each chunk's speeds come from the walls' positions alone: a restart here goes on exactly
+            save(sim, ("compress", {}))
+        top.normal_speed = 0.0
         for ring in rings:
-            ring.normal_speed = -rate * ring.radius * min(1.0, remaining / (steps * strain_per_step))
-        sim.run(steps)
-        if progress:
-            progress("compress", v_target / chamber_volume(spec, walls), 1.0)
-    top.normal_speed = 0.0
-    for ring in rings:
-        ring.normal_speed = 0.0
-    log.append(f"compressed to porosity {1.0 - solid / chamber_volume(spec, walls):.4f} "
-               f"(target {spec.porosity}), chamber radius {rings[0].radius:.5f} m, height "
-               f"{top.point[2] - walls[0].point[2]:.5f} m")
-    sim.set_friction(contact.friction)
-    sim.run(settle_steps)
+            ring.normal_speed = 0.0
+        log.append(f"compressed to porosity {1.0 - solid / chamber_volume(spec, walls):.4f} "
+                   f"(target {spec.porosity}), chamber radius {rings[0].radius:.5f} m, height "
+                   f"{top.point[2] - walls[0].point[2]:.5f} m")
+        sim.set_friction(contact.friction)
+        phase, counters = "settle", {"done": 0}
+    done = int(counters.get("done", 0))
+    while done < settle_steps:
+        n_run = min(settle_chunk, settle_steps - done)
+        sim.run(n_run)
+        done += n_run
+        save(sim, ("settle", {"done": done}))
     height = top.point[2] - walls[0].point[2]
     por = porosity_by_zone(sim.ordered("x"), sim.ordered("radius"), spec.zones, (0.0, height))
     result = SpecimenResult(sim, por, sim.contacts_per_particle(), time.perf_counter() - t0, log)
