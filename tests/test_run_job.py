@@ -78,6 +78,27 @@ def test_the_dt_printed_by_check_is_the_dt_run(serial):
 
 
 @pytest.mark.slow
+def test_consolidation_reports_the_porosity_of_every_zone_from_the_particles(serial):
+    """Per zone and across each interface, measured from the particles after consolidation: the zones'
+    volume-weighted mean is the chamber's porosity (solid / wall-bounded volume) to 0.002, and every value
+    lies within 0.05 of it (a wrong zone volume, e.g. the outer zone's nominal radius, would show)."""
+    out, _, s = serial
+    rep = json.loads((out / "tiny_chamber_consolidation.json").read_text())
+    z = rep["after_consolidation"]
+    n = rep["consolidation"]["porosity"]
+    por = np.array(z["zone_porosity"])
+    assert len(por) == 2 and len(z["interfaces"]) == 1
+    # zone volumes of the tiny chamber: annuli 0-0.045 m and 0.045 m-wall (~0.1 m: the ring moved a little)
+    from vcc.chamber.job import load_job
+    w = np.array([0.045 ** 2, 0.1 ** 2 - 0.045 ** 2])
+    assert abs(float(np.sum(w * por) / w.sum()) - n) < 0.002, (por, n)
+    assert np.all(np.abs(por - n) < 0.05) and all(abs(p - n) < 0.05 for p in z["interfaces"][0]["porosity"])
+    emin, emax = load_job(TINY).sand.emin, load_job(TINY).sand.emax
+    for p, d in zip(por, z["zone_relative_density"]):
+        assert d == pytest.approx((emax - p / (1 - p)) / (emax - emin), rel=1e-12)
+
+
+@pytest.mark.slow
 def test_run_draws_pictures_and_writes_vtk(serial):
     out, _, s = serial
     for name in ("profile.png", "stress_maps.png", "specimen_zones.png", "specimen_mu_r.png", "robertson.png",

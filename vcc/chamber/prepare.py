@@ -67,6 +67,33 @@ def _specimen_record(res) -> dict:
                            for i in res.porosity.interfaces]}
 
 
+def zone_porosity(sim, spec: SpecimenSpec, emin: float, emax: float) -> dict:
+    """Porosity and Dr per zone and in the shells either side of each zone interface, measured from the
+    particles (exact sphere-volume parts; scaling.porosity_by_zone) between the plates and inside the lateral
+    wall where it is now (the outer zone ends there)."""
+    from scaling import MultiScaleZones, porosity_by_zone
+
+    planes = {w.name: w for w in sim.walls}
+    rings = [w for w in sim.walls if w.name.startswith("ring")]
+    r_wall = sum(w.radius for w in rings) / len(rings)
+    zs = spec.zones.zones
+    zones = MultiScaleZones(tuple(type(z)(z.outer_radius, z.factor) for z in zs[:-1])
+                            + (type(zs[-1])(r_wall, zs[-1].factor),), spec.zones.centre)
+    x, r = sim.ordered("x"), sim.ordered("radius")
+    if x is None:
+        return {}
+    por = porosity_by_zone(x, r, zones, (float(planes["bottom"].point[2]), float(planes["top"].point[2])))
+
+    def dr(n):
+        e = n / (1.0 - n)
+        return (emax - e) / (emax - emin)
+
+    return {"zone_porosity": [float(p) for p in por.porosity],
+            "zone_relative_density": [float(dr(p)) for p in por.porosity],
+            "interfaces": [{"radius": float(i.radius), "porosity": [float(p) for p in i.porosity]}
+                           for i in por.interfaces]}
+
+
 def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool = True, progress=None,
                       checkpoints=None, resume=None):
     """Generate the job's specimen and consolidate it; returns (sim, specimen record, report, report dict).
@@ -158,6 +185,7 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
                                 "sigma_h_per_ring_Pa": [v for k, v in sorted(rep.wall_stress.items(), key=lambda kv: (len(kv[0]), kv[0]))
                                                         if k.startswith("ring")],
                                 "gravity": job.run.gravity, "bottom_surcharge_Pa": surcharge},
+              "after_consolidation": zone_porosity(sim, spec, job.sand.emin, job.sand.emax),
               "seconds": time.perf_counter() - t0, "checkpoint": path, "interrupted": flag.signum is not None,
               "resumed_from": None if resume is None else resume[0]}
     if sim.domain.rank == 0:

@@ -40,7 +40,14 @@ def main(argv=None) -> int:
     if lead:
         for line in res["log"]:
             print("vcc: " + line)
+        print(f"vcc: consolidation {report['consolidation']['stage']}")
         print(rep.summary())
+        z = report.get("after_consolidation") or {}
+        if z:
+            print("  per zone (from the particles): porosity " + " / ".join(f"{p:.4f}" for p in z["zone_porosity"])
+                  + ", Dr " + " / ".join(f"{100 * d:.1f}" for d in z["zone_relative_density"]) + " %")
+            for i in z["interfaces"]:
+                print(f"  interface r = {i['radius']:.4g} m: porosity " + " ".join(f"{p:.4f}" for p in i["porosity"]))
         print(f"vcc: {sim.n_global} grains on {sim.domain.size} rank(s), {report['seconds']:.1f} s; checkpoint "
               f"{report['checkpoint']}; state checksum {report['checksum']}")
     return 0 if rep.converged else 1
