@@ -196,9 +196,9 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
         shrink = min(shrink, 0.999)
         walls = chamber_walls(loose, n_rings)
         probe = generation_contact(contact, friction_during, "expand")
-        m_min = float((4.0 / 3.0 * math.pi * (radii * shrink) ** 3 * spec.density).min()) * density_scale
-        dt = dt_safety * probe.critical_time_step(m_min, float(radii.min() * shrink), float(radii.max()),
-                                                  0.4 * m_min * float(radii.min() * shrink) ** 2, spec.density)
+        # the expansion's own step: the same function on the shrunk grains (lighter: a shorter step)
+        dt = stable_time_step(dt_safety, {"grain contact": probe, "wall": wc}, radii * shrink, spec.density,
+                              density_scale, rotates=rotation != "fixed").dt
         # gravity acts on the scaled masses: divided by the scale, the weight is the true one
         settings = RunSettings(dt=dt, rotation=rotation, local_damping=local_damping,
                                skin=0.2 * float(radii.min()), density_scale=density_scale,

@@ -26,6 +26,7 @@ from vcc.engine.contact import ContactModel, LinearSpring, ViscousDamping
 from vcc.engine.failure import write_state
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
+from vcc.engine.timestep import stable_time_step
 from vcc.engine.walls import PlaneWall
 
 R_MIN, R_MAX = 0.8e-3, 1.2e-3   # [m]
@@ -76,10 +77,7 @@ def main(particles: int = 2000, out: str = "out", seed: int = 1, verbose: bool =
     height = float(x[:, 2].max() + R_MAX)
     contact = ContactModel(LinearSpring(kn=KN, ks=0.5 * KN), friction=0.5,
                            damping=ViscousDamping.from_restitution(0.5))
-    mass = 4.0 / 3.0 * math.pi * r**3 * DENSITY
-    dt_crit = contact.critical_time_step(float(mass.min()), float(r.min()), float(r.max()),
-                                         float(0.4 * (mass * r**2).min()), DENSITY)
-    dt = 0.2 * dt_crit
+    dt = stable_time_step(0.2, {"grain and floor contact": contact}, r, DENSITY, rotates=True).dt
     # pour: undamped free fall (contact dashpots only); settle: PFC local damping 0.7
     pour = RunSettings(dt=dt, gravity=(0.0, 0.0, -G), rotation="free", local_damping=0.0)
     settle = RunSettings(dt=dt, gravity=(0.0, 0.0, -G), rotation="free", local_damping=0.7)
