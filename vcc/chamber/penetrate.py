@@ -211,6 +211,8 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
     while k < n_steps:
         if stop is not None and k % output_every == 0 and stop():   # collective: on a schedule
             out.interrupted = True
+            if checkpoints is not None:       # where --resume goes on from
+                checkpoints.write(sim, {**(stage_record or {}), "stage": "penetrate", "state": state()})
             break
         sim.step()
         acc.add(tip, sleeve, shaft)

@@ -156,7 +156,10 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
         radii = [w.radius for w in sim.walls if w.name.startswith("ring")]
         surcharge = weight / (math.pi * (sum(radii) / len(radii)) ** 2 * spec.sector / 360.0)
 
+    last = {"state": state}
+
     def on_check(s, st):
+        last["state"] = st
         checkpoints.maybe(s, lambda: {"stage": "consolidate", "specimen": specimen, "state": st})
 
     try:
@@ -170,6 +173,9 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
         flag.restore()
     if flag.signum is None:              # an interrupted consolidation goes on under BC1 when resumed
         switch_boundary(sim, bd.bc)
+    elif last["state"] is not None and checkpoints.last != sim.step_count:
+        # stopped by a signal at a check: a checkpoint there, where --resume goes on from
+        checkpoints.write(sim, {"stage": "consolidate", "specimen": specimen, "state": last["state"]})
     write_checkpoint(sim, path)
     report = {"job": job.to_dict(), "particles": sim.n_global, "ranks": sim.domain.size,
               "checksum": sim.checksum(), "specimen_log": specimen["log"],
