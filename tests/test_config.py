@@ -557,8 +557,9 @@ def test_the_generation_estimate_uses_the_generator_defaults():
 
 
 def test_vcc_run_refuses_it_too_before_any_step(tmp_path):
+    # (0.95 was refused here while the run's step left the cone out; it is a valid step now: issue #12)
     bad = tmp_path / "bad.toml"
-    bad.write_text(with_line("run", "dt_safety = 0.95"))
+    bad.write_text(with_line("run", "dt_safety = 1.5"))
     p = vcc("run", bad, "--out", tmp_path / "out", "--quiet")
     assert p.returncode == 2 and "run.dt_safety" in p.stderr, p.stderr
     assert not list((tmp_path / "out").glob("*.h5")) if (tmp_path / "out").exists() else True
