@@ -1,7 +1,8 @@
 """The penetrometer: a rigid 60 deg cone tip, a friction sleeve and a shaft, on the chamber axis.
 
-Geometry only (no simulation objects): vcc turns a :class:`Penetrometer` into three rigid walls (tip,
-sleeve, shaft) that call the same contact kernel as particle pairs. Coordinates along the axis are measured
+Geometry only (no simulation objects), written once here: vcc turns a :class:`Penetrometer` into three
+rigid walls (tip, sleeve, shaft; vcc.engine.walls.penetrometer) that call the same contact kernel as particle
+pairs, and draws it from :meth:`Penetrometer.outline` (plots) and :meth:`Penetrometer.surface_mesh` (VTK). Coordinates along the axis are measured
 from the apex, positive into the body (upwards for a cone pushed down).
 
 Standard cone (ISO 22476-1): 10 cm^2 base (d_c = 35.7 mm), 60 deg apex, 150 cm^2 sleeve (length 133.7 mm).
@@ -88,6 +89,47 @@ class Penetrometer:
         if apex_below_plate <= 0.0:
             return 0.0
         return min(self.radius, apex_below_plate * math.tan(self.half_angle))
+
+    def outline(self, apex_z: float, z_top: float):
+        """(r, z) polyline [m] of the meridian section of a penetrometer pointing down, apex at (0, apex_z):
+        the generator up to the base rim, then the shaft up to ``z_top`` [m] (at least to the base)."""
+        top = max(float(z_top), apex_z + self.tip_height)
+        return np.array([0.0, self.radius, self.radius, 0.0]), np.array([apex_z, apex_z + self.tip_height, top, top])
+
+    def surface_mesh(self, apex=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0), n: int = 48, shaft_length=None):
+        """Closed triangulated surface of the penetrometer for output: the conical tip from ``apex`` [m] along
+        the unit ``axis`` (apex -> body) to the base rim, a cylinder of ``shaft_length`` [m] (None: sleeve +
+        shaft) closed by a disc; ``n`` facets around. Returns (points (N, 3) [m], faces) with faces in VTK's
+        flat layout [3, i, j, k, 4, i, j, k, l, ...]."""
+        apex = np.asarray(apex, float)
+        e = np.asarray(axis, float)
+        if apex.shape != (3,) or e.shape != (3,) or not np.linalg.norm(e) > 0:
+            raise ValueError(f"apex, axis = {apex!r}, {e!r} are not allowed: 3-vectors [m], axis non-zero")
+        length = self.sleeve_length + self.shaft_length if shaft_length is None else float(shaft_length)
+        if not length >= 0:
+            raise ValueError(f"shaft_length = {shaft_length!r} is not allowed: >= 0 [m]")
+        if not (isinstance(n, int) and n >= 3):
+            raise ValueError(f"n = {n!r} is not allowed: an integer >= 3 facets")
+        e = e / np.linalg.norm(e)
+        u = np.cross(e, [1.0, 0.0, 0.0] if abs(e[0]) < 0.9 else [0.0, 1.0, 0.0])
+        u /= np.linalg.norm(u)
+        v = np.cross(e, u)
+        h = self.tip_height
+        phi = 2.0 * math.pi * np.arange(n) / n
+        ring = self.radius * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v)
+        base = apex + h * e + ring
+        top = base + length * e
+        cap = apex + (h + length) * e
+        points = np.vstack([apex, base, top, cap])
+        ib, it, ic = 1, 1 + n, 1 + 2 * n
+        faces = []
+        for k in range(n):
+            k1 = (k + 1) % n
+            faces += [3, 0, ib + k1, ib + k]                            # tip
+            if length > 0:
+                faces += [4, ib + k, ib + k1, it + k1, it + k]          # shaft
+            faces += [3, ic, it + k, it + k1]                           # top disc
+        return points, np.array(faces, np.int64)
 
     def surface_distance(self, rho, h):
         """Signed distance [m] from points at radial distance ``rho`` [m] and axial height ``h`` [m] above the

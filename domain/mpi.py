@@ -24,9 +24,9 @@ from .plan import (ghost_sends, halo_requirement, largest_feasible_ranks, period
                    thickness_violations)
 from .rcb import build_rcb, check_thickness
 
-# fields that travel with a migrating particle (wall history is appended separately)
-MIGRATE_FIELDS = ("gid", "x", "v", "w", "radius", "mass", "inertia", "mu_r", "psi", "zone", "x0", "rotation")
-GHOST_FIELDS = ("gid", "radius", "mass", "inertia", "mu_r", "psi", "zone")
+# Which arrays travel with a migrating particle and which are copied into ghosts is the state's to say
+# (state.migrate_fields, state.ghost_fields: the field schema of vcc.engine.state, which this package cannot
+# import); x, v, w are refreshed every step by the halo kernels.
 
 
 def _mpi():
@@ -193,7 +193,6 @@ class MPIDomain:
         keep = np.flatnonzero(owner == self.rank)
         state.permute_local(keep)   # keeps the first len(keep) rows in this order
         state.n_local = len(keep)
-        self._r_max = None
 
     # ------------------------------------------------------------------ migration
     def _migrate(self, state, history):
@@ -211,9 +210,7 @@ class MPIDomain:
             rows = np.flatnonzero(owner == q)
             if len(rows) == 0:
                 continue
-            pack = {name: getattr(state, name)[rows].copy() for name in MIGRATE_FIELDS}
-            pack["wall_ht"] = state.wall_ht[rows].copy()
-            pack["wall_hr"] = state.wall_hr[rows].copy()
+            pack = {name: getattr(state, name)[rows].copy() for name in state.migrate_fields}
             g = pack["gid"]
             sel = np.isin(lo_gid, g) | np.isin(hi_gid, g)
             pack["keys"], pack["ht"], pack["hr"] = keys[sel], ht[sel], hr[sel]
@@ -229,10 +226,8 @@ class MPIDomain:
             k = state.n_local
             for p in arrivals:
                 c = len(p["gid"])
-                for name in MIGRATE_FIELDS:
+                for name in state.migrate_fields:
                     getattr(state, name)[k:k + c] = p[name]
-                state.wall_ht[k:k + c] = p["wall_ht"]
-                state.wall_hr[k:k + c] = p["wall_hr"]
                 k += c
             state.n_local = k
             keys = np.concatenate([keys] + [p["keys"] for p in arrivals])
@@ -307,7 +302,7 @@ class MPIDomain:
             k += c
         self._self_src = np.concatenate(self_src) if self_src else np.zeros(0, np.int64)
         owner[:n_self] = self._self_src
-        for name in GHOST_FIELDS + ("x", "v", "w"):
+        for name in tuple(state.ghost_fields) + ("x", "v", "w"):
             copy_rows(n, self._self_src, n_self, getattr(state, name))
         # exchange static ghost data once, then only x, v, w each step
         self._send = send_rows
@@ -317,23 +312,23 @@ class MPIDomain:
             if counts_in[q]:
                 self._recv[q] = (off, int(counts_in[q]))
                 off += int(counts_in[q])
+        # static ghost data, once per build: every ghost field as float64 columns (exact: ids and zones are
+        # far below 2^53), then the shift
+        names = tuple(state.ghost_fields)
+        widths = [int(np.prod(getattr(state, name).shape[1:], dtype=np.int64)) for name in names]
         static = {}
         for q, rows in send_rows.items():
-            cols = [state.gid[rows].astype(float)[:, None], state.radius[rows][:, None], state.mass[rows][:, None],
-                    state.inertia[rows][:, None], state.mu_r[rows][:, None], state.psi[rows][:, None],
-                    state.zone[rows].astype(float)[:, None], send_shift[q]]
-            static[q] = np.ascontiguousarray(np.hstack(cols))
-        got = self._exchange(static, 10)
+            cols = [getattr(state, name)[rows].astype(float).reshape(len(rows), -1) for name in names]
+            static[q] = np.ascontiguousarray(np.hstack(cols + [send_shift[q]]))
+        got = self._exchange(static, sum(widths) + 3)
         for q, (o, c) in self._recv.items():
             a = got[q]
-            state.gid[o:o + c] = a[:, 0].astype(np.int64)
-            state.radius[o:o + c] = a[:, 1]
-            state.mass[o:o + c] = a[:, 2]
-            state.inertia[o:o + c] = a[:, 3]
-            state.mu_r[o:o + c] = a[:, 4]
-            state.psi[o:o + c] = a[:, 5]
-            state.zone[o:o + c] = a[:, 6].astype(np.int32)
-            state.shift[o:o + c] = a[:, 7:10]
+            col = 0
+            for name, width in zip(names, widths):
+                dst = getattr(state, name)
+                dst[o:o + c] = a[:, col:col + width].reshape((c,) + dst.shape[1:]).astype(dst.dtype)
+                col += width
+            state.shift[o:o + c] = a[:, col:col + 3]
         self.ghost_owner = owner
         self._send_buf = None
         self.refresh_halo(state, count=False)
@@ -390,9 +385,6 @@ class MPIDomain:
     def halo_bytes_per_step(self) -> float:
         steps = getattr(self, "_halo_steps", 0)
         return self.halo_bytes / steps if steps else 0.0
-
-    def abort(self, code: int = 1) -> None:
-        self.comm.Abort(code)
 
 
 def measure_message_costs(comm=None, sizes=(9, 900, 9000, 36000), repeats: int = 2000) -> dict:

@@ -11,8 +11,6 @@ import numpy as np
 from .box import Box
 from .ghosts import copy_rows, periodic_images, refresh_ghosts, wrap
 
-GHOST_FIELDS = ("gid", "radius", "mass", "inertia", "mu_r", "psi", "zone")
-
 
 class SerialDomain:
     """Owns every particle; ghosts are periodic images of its own particles."""
@@ -62,7 +60,7 @@ class SerialDomain:
         self.ghost_owner = self.src
         state.shift[n:n + count] = shift[:count]
         state.shift[:n] = 0.0
-        for name in GHOST_FIELDS:
+        for name in state.ghost_fields:   # the state names its static ghost data (vcc.engine.state)
             copy_rows(n, self.src, count, getattr(state, name))
         refresh_ghosts(n, self.src, count, state.x, state.v, state.w)
         return history

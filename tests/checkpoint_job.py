@@ -22,7 +22,8 @@ from mpi_oracle import SHARED, build  # noqa: E402
 from domain import make_domain, run_guarded  # noqa: E402
 from vcc import Simulation  # noqa: E402
 from vcc.tools.bench import bench_model  # noqa: E402
-from vcc.io.checkpoint import CheckpointSchedule, install_signal_checkpoint, restart, write_checkpoint  # noqa: E402
+from vcc.io.checkpoint import restart, write_checkpoint  # noqa: E402
+from vcc.io.signals import CheckpointSchedule, install_signal_checkpoint  # noqa: E402
 
 
 def result_of(sim) -> dict:

@@ -96,7 +96,7 @@ def reference():
 @pytest.fixture(scope="module")
 def serial_checkpoints(tmp_path_factory):
     """Periodic checkpoints (every 500 steps) of a one-rank run stopped at step 1500."""
-    from vcc.io.checkpoint import CheckpointSchedule
+    from vcc.io.signals import CheckpointSchedule
     d = tmp_path_factory.mktemp("serial_ck")
     sim = fresh()
     schedule = CheckpointSchedule(500, str(d / "ck_{step}.h5"))
@@ -213,7 +213,8 @@ def test_sigterm_writes_a_checkpoint_that_continues_exactly(ranks, tmp_path):
 
 
 def test_signal_flag_and_schedule_in_process(tmp_path):
-    from vcc.io.checkpoint import CheckpointInterrupt, CheckpointSchedule, install_signal_checkpoint, read_checkpoint
+    from vcc.io.checkpoint import read_checkpoint
+    from vcc.io.signals import CheckpointInterrupt, CheckpointSchedule, install_signal_checkpoint
     sim = fresh()
     before = signal.getsignal(signal.SIGINT)
     flag = install_signal_checkpoint(sim, str(tmp_path / "sig.h5"))

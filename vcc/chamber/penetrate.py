@@ -21,7 +21,9 @@ import numpy as np
 
 from cone import Penetrometer, inertial_number, sector_factor, sleeve_friction, tip_resistance
 
-from vcc.engine.walls import ConeTipWall, PlaneWall, ShaftWall
+from vcc.engine.contact import ContactModel, LinearSpring
+from vcc.engine.walls import PlaneWall
+from vcc.engine.walls import penetrometer_walls as walls_of_penetrometer
 
 SERIES_UNITS = {
     "time": "s", "depth": "m", "tip_resistance": "Pa", "sleeve_friction": "Pa", "friction_ratio": "%",
@@ -43,21 +45,11 @@ def penetrometer_walls(pen: Penetrometer, apex, grain_model, axis=(0.0, 0.0, 1.0
     """[tip, sleeve, shaft] walls of ``pen`` with its apex at ``apex`` [m], moving at -velocity along ``axis``
     (the axis points from the apex into the body). Contacts: linear kn, ks of the penetrometer with the
     grains' viscous damping and rolling resistance (the same kernel as particle pairs)."""
-    from vcc.engine.contact import ContactModel, LinearSpring
-
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     base = ContactModel(LinearSpring(kn=pen.kn, ks=pen.ks), pen.tip_friction, grain_model.damping,
                         grain_model.rolling)
-    vel = tuple(-pen.velocity * axis)
-    sp = pen.spans()
-    walls = [ConeTipWall(name="cone_tip", point=tuple(apex), axis=tuple(axis), half_angle=pen.half_angle,
-                         radius=pen.radius, velocity=vel, contact=base)]
-    if pen.sleeve_length > 0:
-        walls.append(ShaftWall(name="cone_sleeve", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
-                               span=sp["sleeve"], velocity=vel, contact=base.with_friction(pen.sleeve_friction)))
-    walls.append(ShaftWall(name="cone_shaft", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
-                           span=sp["shaft"], velocity=vel, contact=base.with_friction(pen.shaft_friction)))
-    return walls
+    return walls_of_penetrometer(pen, apex, -pen.velocity * axis, base, base.with_friction(pen.sleeve_friction),
+                                 base.with_friction(pen.shaft_friction), axis=axis)
 
 
 @dataclass

@@ -41,7 +41,8 @@ def shape_assigner(job: Job):
 
 def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool = True, progress=None):
     """Generate the job's specimen and consolidate it; returns (sim, specimen result, report)."""
-    from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
+    from vcc.io.checkpoint import write_checkpoint
+    from vcc.io.signals import install_signal_checkpoint
 
     os.makedirs(out_dir, exist_ok=True)
     t0 = time.perf_counter()

@@ -78,7 +78,8 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
     """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0)."""
     from cone import steady_state
 
-    from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
+    from vcc.io.checkpoint import write_checkpoint
+    from vcc.io.signals import install_signal_checkpoint
     from vcc.chamber.results import write_results
 
     t0 = time.perf_counter()

@@ -1,4 +1,5 @@
-"""HDF5 state files: the last state of a failed run, checkpoints and results (units as attributes)."""
+"""The last state of a failed run as HDF5 (the owned particles, every restart field of vcc.engine.state, units as
+attributes)."""
 from __future__ import annotations
 
 import json
@@ -7,8 +8,7 @@ import os
 import h5py
 import numpy as np
 
-UNITS = {"x": "m", "v": "m/s", "w": "rad/s", "radius": "m", "mass": "kg", "inertia": "kg m^2", "mu_r": "1",
-         "psi": "1", "zone": "1", "gid": "1"}
+from vcc.engine.state import RESTART, units
 
 
 def write_state(path: str, sim, reason: str = "") -> str:
@@ -27,7 +27,7 @@ def write_state(path: str, sim, reason: str = "") -> str:
         f.attrs["settings"] = json.dumps({k: getattr(sim.settings, k) for k in sim.settings.__dataclass_fields__},
                                          default=str)
         g = f.create_group("particles")
-        for name, unit in UNITS.items():
+        for name, unit in units(RESTART).items():   # everything a restart would need, to look at
             d = g.create_dataset(name, data=np.asarray(getattr(s, name)[:n]))
             d.attrs["unit"] = unit
     return path

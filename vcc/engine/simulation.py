@@ -213,12 +213,7 @@ class Simulation:
         for k, wall in enumerate(walls):
             params[n_old + k] = self._wall_model(wall).pack()
         self.wall_params = params
-        for name in ("wall_ht", "wall_hr"):
-            old = getattr(s, name)
-            new = np.zeros((old.shape[0], n_new, 3))
-            new[:, :n_old] = old[:, :n_old]
-            setattr(s, name, new)
-        s.n_walls = n_new
+        s.add_walls(n_new)
         self.wall_acc = np.zeros((n_new, 5), np.int64)
         self.wall_n = np.zeros(n_new, np.int64)
         # the new walls may widen the fixed-point range: re-express the last forces in the new quanta
@@ -374,7 +369,7 @@ class Simulation:
         t1 = time.perf_counter()
         wbad = -1
         if self.walls:
-            table = np.array([w.row() for w in self.walls])
+            table = np.array([w.pack() for w in self.walls])
             self.wall_acc[:] = 0
             self.wall_n[:] = 0
             wbad = wall_forces(n, s.x, s.v, s.w, s.radius, s.mass, s.mu_r, table, self.wall_params,

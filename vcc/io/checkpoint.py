@@ -3,20 +3,20 @@
     write_checkpoint(sim, path)                  collective; rank 0 writes one file, atomically
     read_checkpoint(path) -> Checkpoint          validated in full (or ValueError), never half read
     restart(path, contact, settings, ...)        -> Simulation continuing from the file
-    install_signal_checkpoint(sim, path)         SIGTERM/SIGINT/SIGUSR1 request a checkpoint (a flag only)
-    CheckpointSchedule(every_steps, path)        sim.run(n, callback=schedule, every=1): periodic checkpoints,
-                                                 and on a signal a checkpoint on every rank, then a stop
+(periodic and signal-requested checkpoints: vcc.io.signals)
 
 What is saved (one file, whatever the number of ranks that wrote it):
-  /particles   every particle ordered by global id: gid, x, v, w, radius, mass, inertia (after density
+  /particles   every particle ordered by global id: the fields with the role "restart" in the one field
+               schema (vcc.engine.state.SCHEMA): gid, x, v, w, radius, mass, inertia (after density
                scaling), mu_r, psi, zone, x0 (position at the last neighbour build, so the next build comes
-               at the same step), f_int, t_int (the fixed-point contact force and torque of the last force
-               evaluation: the first half kick after a restart uses them), wall_ht, wall_hr (wall contact
-               history, (N, n_walls, 3))
+               at the same step), rotation, f_int, t_int (the fixed-point contact force and torque of the last
+               force evaluation: the first half kick after a restart uses them), wall_ht, wall_hr (wall
+               contact history, (N, n_walls, 3)); each with its unit
   /contacts    the pair contact history: key = (gid_lo << 32) | gid_hi, ht, hr; one row per pair (a pair
                held by two ranks is kept once); pairs whose history is all +0.0 (candidates not touching)
                are left out, as a rebuild gives them +0.0 anyway
-  /walls/<k>   class, name, point, normal or axis, radius, span, velocity, normal_speed, friction, the last
+  /walls/<k>   class, name, velocity, normal_speed, friction, the kind's GEOMETRY (point, normal or axis,
+               radius, span, ...: vcc.engine.walls, whose registry WALL_KINDS this module reads), the last
                reading (force, stiffness, contacts, normal force: a servo reads it at the next step) and, if
                the wall's controller has state()/set_state(), its state as JSON
   attributes   format name and version, step, time, rebuilds, contacts, ranks that wrote it, RunSettings and
@@ -28,11 +28,6 @@ between steps (an integral term, a stage counter, ...) makes it survive a restar
 ``state() -> dict`` (JSON-serialisable: numbers, strings, lists, dicts; floats round-trip exactly) and
 ``set_state(dict)``. A controller without them is assumed stateless. Controllers are code, not data: the
 restart gets them from the walls (or the walls factory) it is given.
-
-Signals: SIGTERM, SIGINT and SIGUSR1 only set a flag; CheckpointSchedule agrees on it across ranks every
-``check_every`` steps, writes the checkpoint and raises CheckpointInterrupt (a SystemExit, status 1). Under
-Open MPI send SIGUSR1 to mpiexec (it forwards it to every rank; a SIGTERM to mpiexec kills the ranks at
-once), or SIGTERM to the ranks themselves (a batch system's srun does): one rank is enough.
 
 Exactness: a restart rebuilds the neighbour list from x0 (the positions at the last build, as the
 uninterrupted run did), carries the saved history into it, then puts the current positions back without
@@ -47,53 +42,31 @@ import hashlib
 import json
 import math
 import os
-import signal
 import warnings
 from dataclasses import dataclass, field
 
 import h5py
 import numpy as np
 
+from domain import Box, make_domain
+
+from vcc import __version__
+from vcc.engine.neighbor import pair_keys
+from vcc.engine.particles import Particles
+from vcc.engine.simulation import RunSettings, Simulation
+from vcc.engine.state import FIELDS as STATE_FIELDS
+from vcc.engine.state import RESTART, fields_with
+from vcc.engine.walls import RECORD_UNITS, WALL_KINDS, WallReading
+
 FORMAT = "vcc-checkpoint"
 VERSION = 1
 
-# per-particle datasets: name -> (trailing shape, dtype, unit)
-PARTICLE_FIELDS = {
-    "gid": ((), np.int64, "1"),
-    "x": ((3,), np.float64, "m"),
-    "v": ((3,), np.float64, "m/s"),
-    "w": ((3,), np.float64, "rad/s"),
-    "radius": ((), np.float64, "m"),
-    "mass": ((), np.float64, "kg"),
-    "inertia": ((), np.float64, "kg m^2"),
-    "mu_r": ((), np.float64, "1"),
-    "psi": ((), np.float64, "1"),
-    "zone": ((), np.int32, "1"),
-    "x0": ((3,), np.float64, "m"),
-    "rotation": ((3,), np.float64, "rad"),
-    "f_int": ((3,), np.int64, "force quantum of the particle (see vcc/forces.py)"),
-    "t_int": ((3,), np.int64, "torque quantum of the particle (force quantum x radius)"),
-}
-WALL_HISTORY = {"wall_ht": "m", "wall_hr": "N m"}
+# per-particle datasets: the restart fields of the one schema (per-wall ones have (n_walls,) + shape)
+PARTICLE_FIELDS = fields_with(RESTART)
 # datasets added after version 1 files were first written: absent means zero
-OPTIONAL_DATASETS = {"particles/rotation": ((3,), np.float64)}
-WALL_CLASSES = ("PlaneWall", "CylinderWall", "ConeTipWall", "ShaftWall")
+OPTIONAL_DATASETS = {"particles/rotation"}
 CONTACT_FIELDS = {"key": ((), np.int64, "1: (gid_lo << 32) | gid_hi"), "ht": ((3,), np.float64, "m"),
                   "hr": ((3,), np.float64, "N m")}
-
-
-class CheckpointInterrupt(SystemExit):
-    """Raised on every rank after a signal-requested checkpoint was written: exit status 1, the message
-    (naming the file) printed by rank 0 only (``quiet`` on the others)."""
-
-    def __init__(self, message: str, path: str, signum: int, quiet: bool = False):
-        super().__init__(1 if quiet else message)
-        self.message = message
-        self.path = path
-        self.signum = signum
-
-    def __str__(self):
-        return self.message
 
 
 # ---------------------------------------------------------------------------------------------- writing
@@ -130,25 +103,11 @@ def _digest(datasets: dict) -> str:
 
 
 def _wall_record(wall) -> dict:
-    from vcc.engine.walls import ConeTipWall, CylinderWall, PlaneWall, ShaftWall
-    rec = {"class": type(wall).__name__, "name": wall.name,
-           "velocity": np.asarray(wall.velocity, float), "normal_speed": float(wall.normal_speed),
-           "friction": np.nan if wall.friction is None else float(wall.friction),
-           "has_friction": wall.friction is not None, "point": np.asarray(wall.point, float)}
-    if isinstance(wall, PlaneWall):
-        rec["normal"] = np.asarray(wall.normal, float)
-        rec["hole_radius"] = float(wall.hole_radius)
-    elif isinstance(wall, (CylinderWall, ShaftWall)):
-        rec["axis"] = np.asarray(wall.axis, float)
-        rec["radius"] = float(wall.radius)
-        rec["span"] = np.asarray(wall.span, float)
-    elif isinstance(wall, ConeTipWall):
-        rec["axis"] = np.asarray(wall.axis, float)
-        rec["radius"] = float(wall.radius)
-        rec["half_angle"] = float(wall.half_angle)
-    else:
+    """The wall's record() (its kind's serialisation), its last reading and its controller's state."""
+    if type(wall).__name__ not in WALL_KINDS:
         raise TypeError(f"a checkpoint cannot save a wall of class {type(wall).__name__}: "
-                        f"only {', '.join(WALL_CLASSES)}")
+                        f"only {', '.join(WALL_KINDS)}")
+    rec = wall.record()
     r = wall.reading
     if r is not None:
         rec["reading_force"] = np.asarray(r.force, float)
@@ -166,12 +125,9 @@ def _wall_record(wall) -> dict:
 
 def _local_part(sim) -> dict:
     """This rank's owned particles and pair history (pairs with any non-zero history bit)."""
-    from vcc.engine.neighbor import pair_keys
     s = sim.state
     n = s.n_local
     part = {name: np.array(getattr(s, name)[:n]) for name in PARTICLE_FIELDS}
-    part["wall_ht"] = np.array(s.wall_ht[:n])
-    part["wall_hr"] = np.array(s.wall_hr[:n])
     m = sim.n_pairs
     keys = pair_keys(sim.pair_p, sim.pair_q, m, s.gid)
     ht, hr = sim.ht[:m], sim.hr[:m]
@@ -213,7 +169,7 @@ def write_checkpoint(sim, path: str) -> str:
 def _write_file(sim, path: str, parts: list) -> None:
     cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
     order = np.argsort(cat["gid"], kind="stable")
-    particles = {k: cat[k][order] for k in list(PARTICLE_FIELDS) + list(WALL_HISTORY)}
+    particles = {k: cat[k][order] for k in PARTICLE_FIELDS}
     if len(np.unique(particles["gid"])) != len(order) or len(order) != sim.n_global:
         raise RuntimeError(f"{len(order)} particle rows gathered for {sim.n_global} particles: a particle is "
                            "missing or owned twice")
@@ -260,21 +216,17 @@ def _write_tmp(sim, tmp: str, datasets: dict, walls: list, n_particles: int, n_p
             a["box_hi"] = np.asarray(sim.box.hi, float)
             a["box_periodic"] = np.asarray(sim.box.periodic, np.int8)
             a["box_unit"] = "m"
-        from vcc import __version__
         a["vcc_version"] = __version__
         for name, data in datasets.items():
             d = f.create_dataset(name, data=data)
             group, leaf = name.split("/")
-            table = PARTICLE_FIELDS if group == "particles" else CONTACT_FIELDS
-            d.attrs["unit"] = table[leaf][2] if leaf in table else WALL_HISTORY[leaf]
+            d.attrs["unit"] = STATE_FIELDS[leaf].unit if group == "particles" else CONTACT_FIELDS[leaf][2]
         g = f.create_group("walls")
         for k, rec in enumerate(walls):
             wg = g.create_group(str(k))
             for key, value in rec.items():
                 wg.attrs[key] = value
-            wg.attrs["units"] = _json({"point": "m", "velocity": "m/s", "normal_speed": "m/s", "radius": "m",
-                                       "span": "m", "reading_force": "N", "reading_stiffness": "N/m",
-                                       "reading_normal_force": "N"})
+            wg.attrs["units"] = _json(RECORD_UNITS)
         a["sha256"] = _digest(datasets)
         f.flush()
         a["complete"] = 1          # last: a file without it was never finished
@@ -293,7 +245,7 @@ class Checkpoint:
     rebuilds: int
     n_contacts: int
     ranks: int
-    particles: dict            # name -> array, ordered by gid (PARTICLE_FIELDS + wall_ht, wall_hr)
+    particles: dict            # name -> array, ordered by gid (PARTICLE_FIELDS)
     contacts: dict             # key, ht, hr
     walls: list                # one dict per wall (see _wall_record)
     settings: dict             # RunSettings fields
@@ -307,7 +259,6 @@ class Checkpoint:
         return len(self.particles["gid"])
 
     def run_settings(self):
-        from vcc.engine.simulation import RunSettings
         kw = dict(self.settings)
         kw["gravity"] = tuple(kw.get("gravity", (0.0, 0.0, 0.0)))
         return RunSettings(**{k: v for k, v in kw.items() if k in RunSettings.__dataclass_fields__})
@@ -315,14 +266,12 @@ class Checkpoint:
     def make_box(self):
         if self.box is None:
             return None
-        from domain import Box
         return Box(tuple(self.box["lo"].tolist()), tuple(self.box["hi"].tolist()),
                    tuple(bool(p) for p in self.box["periodic"]))
 
     def make_particles(self, density_scale: float = 1.0):
         """vcc.Particles with the saved gid, x, v, w, radius, mu_r, psi, zone and a density giving (up to
         rounding) the saved mass; restart() overwrites mass and inertia with the saved bits."""
-        from vcc.engine.particles import Particles
         p = self.particles
         r = p["radius"]
         rho = p["mass"] / (4.0 / 3.0 * math.pi * r**3) / density_scale
@@ -333,26 +282,13 @@ class Checkpoint:
         """Walls of the saved classes and state. Controllers are code: a checkpoint of walls that had one
         is refused here (give restart() the walls, or a walls factory) unless ``without_controllers`` (the
         caller attaches them before the restart)."""
-        from vcc.engine.walls import ConeTipWall, CylinderWall, PlaneWall, ShaftWall
         out = []
         for rec in self.walls:
             if rec["has_controller"] and not without_controllers:
                 raise ValueError(f"restart from {self.path}: wall {rec['name']!r} was driven by a controller "
                                  f"({rec.get('controller_class')}), which a checkpoint cannot hold: give restart() "
                                  "walls= or walls_factory= with that controller")
-            common = dict(name=rec["name"], velocity=tuple(rec["velocity"]),
-                          friction=float(rec["friction"]) if rec["has_friction"] else None)
-            if rec["class"] == "PlaneWall":
-                w = PlaneWall(point=rec["point"], normal=rec["normal"],
-                              hole_radius=float(rec.get("hole_radius", 0.0)), **common)
-            elif rec["class"] == "ConeTipWall":
-                w = ConeTipWall(point=rec["point"], axis=rec["axis"], radius=float(rec["radius"]),
-                                half_angle=float(rec["half_angle"]), **common)
-            else:
-                cls = CylinderWall if rec["class"] == "CylinderWall" else ShaftWall
-                w = cls(point=rec["point"], axis=rec["axis"], radius=float(rec["radius"]),
-                        span=tuple(rec["span"].tolist()), **common)
-            out.append(w)
+            out.append(WALL_KINDS[rec["class"]].from_record(rec))
         return out
 
 
@@ -399,20 +335,18 @@ def _read_open(path: str, f) -> Checkpoint:
     n_pairs = int(a["n_pairs"])
     n_walls = int(a["n_walls"])
     datasets = {}
-    for group, table, length in (("particles", dict(PARTICLE_FIELDS), n), ("contacts", CONTACT_FIELDS, n_pairs)):
-        names = list(table) + (list(WALL_HISTORY) if group == "particles" else [])
-        for name in names:
+    tables = (("particles", {name: (STATE_FIELDS[name].trailing(n_walls), STATE_FIELDS[name].dtype)
+                             for name in PARTICLE_FIELDS}, n),
+              ("contacts", {name: (shape, dtype) for name, (shape, dtype, _) in CONTACT_FIELDS.items()}, n_pairs))
+    for group, table, length in tables:
+        for name, (shape, dtype) in table.items():
             key = f"{group}/{name}"
             if key not in f and key in OPTIONAL_DATASETS:
-                datasets[key] = np.zeros((length,) + OPTIONAL_DATASETS[key][0], OPTIONAL_DATASETS[key][1])
+                datasets[key] = np.zeros((length,) + tuple(shape), dtype)
                 continue
             if key not in f:
                 raise _refuse(path, f"dataset {key} is missing")
             data = f[key][()]
-            if name in WALL_HISTORY:
-                shape, dtype = (n_walls, 3), np.float64
-            else:
-                shape, dtype = table[name][0], table[name][1]
             if data.shape != (length,) + tuple(shape):
                 raise _refuse(path, f"dataset {key} has shape {data.shape}, expected {(length,) + tuple(shape)} "
                                     "(inconsistent lengths)")
@@ -438,7 +372,7 @@ def _read_open(path: str, f) -> Checkpoint:
             rec[key] = value
         rec["has_friction"] = bool(rec["has_friction"])
         rec["has_controller"] = bool(rec.get("has_controller", False))
-        if rec["class"] not in WALL_CLASSES:
+        if rec["class"] not in WALL_KINDS:
             raise _refuse(path, f"wall {k} has unknown class {rec['class']!r}")
         walls.append(rec)
     box = None
@@ -482,9 +416,6 @@ def restart(path, contact, settings=None, walls=None, box=None, domain=None, *, 
     model or RunSettings raises instead of warning. Other keywords go to Simulation (wall_contact, verbose,
     failure_path). Every rank reads the file.
     """
-    from domain import make_domain
-
-    from vcc.engine.simulation import Simulation
     ck = read_checkpoint(path)
     if settings is None:
         settings = ck.run_settings()
@@ -538,7 +469,6 @@ def restore(sim, ck: Checkpoint) -> None:
     last build's positions x0 with the saved history (rebuild_with_history); the saved fixed-point forces,
     wall readings and counters are put back. No force is re-evaluated.
     """
-    from vcc.engine.walls import WallReading
     s = sim.state
     n = s.n_local
     if s.wall_ht.shape[1] != len(ck.walls) or len(sim.walls) != len(ck.walls):
@@ -551,8 +481,6 @@ def restore(sim, ck: Checkpoint) -> None:
     p = ck.particles
     for name in PARTICLE_FIELDS:
         getattr(s, name)[:n] = p[name][rows]
-    s.wall_ht[:n] = p["wall_ht"][rows]
-    s.wall_hr[:n] = p["wall_hr"][rows]
     for wall, rec in zip(sim.walls, ck.walls):
         _restore_wall(wall, rec, ck.path)
     c = ck.contacts
@@ -586,20 +514,7 @@ def _restore_wall(wall, rec: dict, path: str) -> None:
     if type(wall).__name__ != rec["class"]:
         raise ValueError(f"restart from {path}: wall {wall.name!r} is a {type(wall).__name__}, "
                          f"the checkpoint's is a {rec['class']}")
-    wall.point = np.array(rec["point"], float)
-    wall.velocity = np.array(rec["velocity"], float)
-    wall.normal_speed = float(rec["normal_speed"])
-    wall.friction = float(rec["friction"]) if rec["has_friction"] else None
-    if rec["class"] == "PlaneWall":
-        wall.normal = np.array(rec["normal"], float)
-        wall.hole_radius = float(rec.get("hole_radius", 0.0))
-    else:
-        wall.axis = np.array(rec["axis"], float)
-        wall.radius = float(rec["radius"])
-        if "half_angle" in rec:
-            wall.half_angle = float(rec["half_angle"])
-        if "span" in rec:
-            wall.span = tuple(float(v) for v in rec["span"])
+    wall.restore(rec)
     if "controller_state" in rec:
         c = wall.controller
         if c is None or not callable(getattr(c, "set_state", None)):
@@ -638,78 +553,3 @@ def rebuild_with_history(sim, keys, ht, hr, positions=None) -> None:
     idx = np.searchsorted(gid_sorted, s.gid[:n])
     s.x[:n] = x_sorted[idx]
     domain.refresh_halo(s)
-
-
-# ---------------------------------------------------------------------------------------------- signals
-# SIGUSR1 too: Open MPI's mpiexec forwards it to every rank, while a SIGTERM to mpiexec kills the ranks
-DEFAULT_SIGNALS = tuple(s for s in (signal.SIGTERM, signal.SIGINT, getattr(signal, "SIGUSR1", None)) if s)
-
-
-class SignalFlag:
-    """Set by SIGTERM/SIGINT: a checkpoint is wanted. A second signal of the same run stops at once."""
-
-    def __init__(self, path: str | None):
-        self.path = path
-        self.signum = None
-        self._previous = {}
-
-    def __call__(self, signum, frame):
-        if self.signum is not None:
-            raise KeyboardInterrupt(f"second signal {signal.Signals(signum).name}: stopping without checkpoint")
-        self.signum = signum
-
-    @property
-    def requested(self) -> bool:
-        return self.signum is not None
-
-    def restore(self) -> None:
-        """Put the previous signal handlers back."""
-        for sig, handler in self._previous.items():
-            signal.signal(sig, handler)
-        self._previous = {}
-
-
-def install_signal_checkpoint(sim, path: str | None = None, signals=None) -> SignalFlag:
-    """On SIGTERM/SIGINT set a flag (sim.checkpoint_signal) that a CheckpointSchedule turns into a checkpoint
-    at ``path`` (None: the schedule's path) on every rank, followed by CheckpointInterrupt. Main thread only."""
-    if signals is None:
-        signals = DEFAULT_SIGNALS
-    flag = SignalFlag(None if path is None else os.fspath(path))
-    for sig in signals:
-        flag._previous[sig] = signal.signal(sig, flag)
-    sim.checkpoint_signal = flag
-    return flag
-
-
-class CheckpointSchedule:
-    """A run callback (``sim.run(n, callback=schedule, every=1)``): a checkpoint every ``every_steps`` steps,
-    and when a signal was caught (install_signal_checkpoint) a checkpoint on every rank, then
-    CheckpointInterrupt. The signal flag is agreed by all ranks with one sim.domain.any() every
-    ``check_every`` steps (the latency of a stop, in steps). ``path`` may contain ``{step}``."""
-
-    def __init__(self, every_steps: int, path: str, check_every: int = 10):
-        if every_steps < 0 or check_every < 1:
-            raise ValueError("CheckpointSchedule: every_steps must be >= 0 (0: none) and check_every >= 1")
-        self.every_steps = int(every_steps)
-        self.path = os.fspath(path)
-        self.check_every = int(check_every)
-        self.written = []
-
-    def path_at(self, step: int, path: str | None = None) -> str:
-        return (path or self.path).format(step=step)
-
-    def __call__(self, sim) -> None:
-        step = sim.step_count
-        if self.every_steps and step % self.every_steps == 0:
-            self.written.append(write_checkpoint(sim, self.path_at(step)))
-        flag = getattr(sim, "checkpoint_signal", None)
-        if flag is not None and step % self.check_every == 0 and sim.domain.any(flag.requested):
-            signums = [s for s in sim.domain.allgather(flag.signum) if s is not None]
-            signum = signums[0] if signums else signal.SIGTERM
-            path = self.path_at(step, flag.path)
-            if not (self.written and self.written[-1] == path and self.every_steps and step % self.every_steps == 0):
-                self.written.append(write_checkpoint(sim, path))
-            flag.signum = None
-            raise CheckpointInterrupt(f"vcc: {signal.Signals(signum).name} at step {step}: checkpoint written to "
-                                      f"{path}; continue with vcc.io.checkpoint.restart({path!r}, ...)", path, signum,
-                                      quiet=sim.domain.rank != 0)

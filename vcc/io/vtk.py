@@ -112,48 +112,42 @@ def write_grid_vtk(path, r_edges, z_edges, fields: dict, n_theta: int = 32, sect
     return path
 
 
-def cone_surface(apex=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0), tip_angle_deg: float = 60.0,
-                 diameter: float = 0.0356, shaft_length: float = 0.1, n: int = 48):
-    """Closed triangulated surface (pyvista.PolyData) of the penetrometer: a cone tip of full apex angle
-    tip_angle_deg [deg] from ``apex`` [m] along the unit ``axis`` (apex -> body, i.e. up for a cone pushed
-    down) to the base of ``diameter`` [m], then a cylindrical shaft of shaft_length [m] closed by a disc;
-    n facets around."""
+def cone_surface(pen, apex=(0.0, 0.0, 0.0), axis=(0.0, 0.0, 1.0), n: int = 48, shaft_length=None):
+    """Closed triangulated surface (pyvista.PolyData) of the penetrometer ``pen`` (cone.Penetrometer): its
+    mesh, :meth:`cone.Penetrometer.surface_mesh` (the same arguments)."""
     pv = pyvista_module()
-    apex = np.asarray(apex, float)
-    e = np.asarray(axis, float)
-    if apex.shape != (3,) or e.shape != (3,) or not np.linalg.norm(e) > 0:
-        raise ValueError(f"apex, axis = {apex!r}, {e!r} are not allowed: 3-vectors [m], axis non-zero")
-    if not (0.0 < tip_angle_deg < 180.0):
-        raise ValueError(f"tip_angle_deg = {tip_angle_deg!r} is not allowed: in (0, 180) [deg]")
-    if not (diameter > 0 and shaft_length >= 0):
-        raise ValueError(f"diameter, shaft_length = {diameter!r}, {shaft_length!r} are not allowed: > 0, >= 0 [m]")
-    if not (isinstance(n, int) and n >= 3):
-        raise ValueError(f"n = {n!r} is not allowed: an integer >= 3 facets")
-    e = e / np.linalg.norm(e)
-    u = np.cross(e, [1.0, 0.0, 0.0] if abs(e[0]) < 0.9 else [0.0, 1.0, 0.0])
-    u /= np.linalg.norm(u)
-    v = np.cross(e, u)
-    rc = 0.5 * diameter
-    h = rc / math.tan(math.radians(0.5 * tip_angle_deg))
-    phi = 2.0 * math.pi * np.arange(n) / n
-    ring = rc * (np.cos(phi)[:, None] * u + np.sin(phi)[:, None] * v)
-    base = apex + h * e + ring
-    top = base + shaft_length * e
-    cap = apex + (h + shaft_length) * e
-    points = np.vstack([apex, base, top, cap])
-    ib, it, ic = 1, 1 + n, 1 + 2 * n
-    faces = []
-    for k in range(n):
-        k1 = (k + 1) % n
-        faces += [3, 0, ib + k1, ib + k]                            # tip
-        if shaft_length > 0:
-            faces += [4, ib + k, ib + k1, it + k1, it + k]          # shaft
-        faces += [3, ic, it + k, it + k1]                           # top disc
-    return pv.PolyData(points, np.array(faces, np.int64))
+    points, faces = pen.surface_mesh(apex, axis, n, shaft_length)
+    return pv.PolyData(points, faces)
 
 
-def write_cone_vtk(path, **cone_kwargs) -> str:
-    """The penetrometer surface of :func:`cone_surface` (same keyword arguments) as a .vtp file."""
+def write_cone_vtk(path, pen, **mesh_kwargs) -> str:
+    """The penetrometer surface of :func:`cone_surface` (same arguments) as a .vtp file."""
     path = _path(path, ".vtp")
-    cone_surface(**cone_kwargs).save(path, binary=True)
+    cone_surface(pen, **mesh_kwargs).save(path, binary=True)
+    return path
+
+
+def write_walls_vtk(path, walls, extent: float = 1.0, n: int = 48) -> str:
+    """The walls' surfaces (each kind's mesh(), infinite ones cut at ``extent`` [m]) as one .vtp file, with a
+    cell array "wall [-]" giving each face's wall index."""
+    pv = pyvista_module()
+    path = _path(path, ".vtp")
+    all_points, all_faces, owner, offset = [], [], [], 0
+    for k, wall in enumerate(walls):
+        points, faces = wall.mesh(extent, n)
+        faces = np.asarray(faces, np.int64).copy()
+        j = 0
+        while j < len(faces):          # VTK's flat layout: a count, then that many point indices
+            c = int(faces[j])
+            faces[j + 1:j + 1 + c] += offset
+            owner.append(k)
+            j += c + 1
+        all_points.append(np.asarray(points, float))
+        all_faces.append(faces)
+        offset += len(points)
+    if not all_points:
+        raise ValueError("walls = [] is not allowed: at least one wall to write")
+    out = pv.PolyData(np.vstack(all_points), np.concatenate(all_faces))
+    out.cell_data["wall [-]"] = np.array(owner, np.int64)
+    out.save(path, binary=True)
     return path
