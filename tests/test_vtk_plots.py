@@ -11,11 +11,13 @@ import pytest
 pv = pytest.importorskip("pyvista")
 pytest.importorskip("matplotlib")
 
+from cone import Penetrometer  # noqa: E402
 from cone.measure import moving_average, steady_state  # noqa: E402
 from vcc.analysis.plots import plot_profile, plot_series, plot_specimen_slice, plot_stress_maps  # noqa: E402
 from vcc.analysis.plots import render_specimen_png  # noqa: E402
+from vcc.engine.walls import ConeTipWall, CylinderWall, PlaneWall, ShaftWall  # noqa: E402
 from vcc.io.vtk import (cone_surface, write_cone_vtk, write_grid_vtk,  # noqa: E402
-                     write_particles_vtk)
+                        write_particles_vtk, write_walls_vtk)
 
 
 def _png_size(path):
@@ -98,7 +100,8 @@ def test_cone_surface_geometry(tmp_path):
     rc, L, n = 0.0178, 0.1, 48
     h = rc / math.tan(math.radians(30.0))
     apex = np.array([0.1, 0.2, 0.3])
-    m = cone_surface(apex, (0, 0, 1), 60.0, 2 * rc, L, n)
+    pen = Penetrometer(diameter=2 * rc, apex_angle=math.radians(60.0))
+    m = cone_surface(pen, apex, (0, 0, 1), n, shaft_length=L)
     s, c = math.sin(math.pi / n), math.cos(math.pi / n)
     a_poly = 0.5 * n * rc**2 * math.sin(2 * math.pi / n)
     area = n * rc * s * math.sqrt(h * h + (rc * c) ** 2) + n * 2 * rc * s * L + a_poly
@@ -109,12 +112,38 @@ def test_cone_surface_geometry(tmp_path):
     b = m.bounds
     assert b[4] == pytest.approx(apex[2]) and b[5] == pytest.approx(apex[2] + h + L)
     assert b[1] - b[0] == pytest.approx(2 * rc, rel=1e-3)
-    tilted = cone_surface(apex, (1, 1, 0.5), 60.0, 2 * rc, L, n)
+    tilted = cone_surface(pen, apex, (1, 1, 0.5), n, shaft_length=L)
     assert tilted.area == pytest.approx(area, rel=1e-9) and tilted.volume == pytest.approx(m.volume, rel=1e-9)
-    back = pv.read(write_cone_vtk(tmp_path / "cone.vtp", apex=apex, diameter=2 * rc, shaft_length=L))
+    back = pv.read(write_cone_vtk(tmp_path / "cone.vtp", pen, apex=apex, shaft_length=L))
     assert back.area == pytest.approx(area, rel=1e-9)
-    with pytest.raises(ValueError, match="tip_angle_deg"):
-        cone_surface(tip_angle_deg=180.0)
+    with pytest.raises(ValueError, match="apex_angle"):
+        cone_surface(Penetrometer(apex_angle=math.pi))
+
+
+def test_wall_meshes_of_every_kind(tmp_path):
+    # Each wall kind's mesh, written together: a plate with a 5 mm opening cut at 0.3 m (the 48-gon annulus,
+    # 24 sin(pi/24) (R^2 - r^2)), a ring of span [0, 0.2) m (48 2 R sin(pi/48) h), the cone tip (the tip
+    # part of the closed cone above, closed by its base: 48 [R sin(pi/48) sqrt(h^2 + R^2 cos^2(pi/48))] + the
+    # 48-gon) and a sleeve over [h, h + 0.05) m; exact to 1e-9. The "wall" cell array tells them apart.
+    n, rc = 48, 0.0178
+    h = rc / math.tan(math.radians(30.0))
+    s, c = math.sin(math.pi / n), math.cos(math.pi / n)
+    poly = 0.5 * n * math.sin(2 * math.pi / n)
+    walls = [PlaneWall(point=(0, 0, 0.3), normal=(0, 0, -1), hole_radius=0.005),
+             CylinderWall(radius=0.15, span=(0.0, 0.2)),
+             ConeTipWall(point=(0, 0, 0.1), axis=(0, 0, 1), half_angle=math.radians(30.0), radius=rc),
+             ShaftWall(point=(0, 0, 0.1), radius=rc, span=(h, h + 0.05))]
+    expect = [poly * (0.3**2 - 0.005**2), n * 2 * 0.15 * s * 0.2,
+              n * rc * s * math.sqrt(h * h + (rc * c) ** 2) + poly * rc**2, n * 2 * rc * s * 0.05]
+    for wall, a in zip(walls, expect):
+        points, faces = wall.mesh(0.3, n)
+        assert pv.PolyData(points, faces).area == pytest.approx(a, rel=1e-9), type(wall).__name__
+    back = pv.read(write_walls_vtk(tmp_path / "walls.vtp", walls, extent=0.3, n=n))
+    assert back.area == pytest.approx(sum(expect), rel=1e-9)
+    ids = np.asarray(back.cell_data["wall [-]"])
+    assert sorted(set(ids.tolist())) == [0, 1, 2, 3]
+    one = back.extract_cells(np.flatnonzero(ids == 1))
+    assert one.area == pytest.approx(expect[1], rel=1e-9)
 
 
 def _yellow_fraction(img, cols):
@@ -200,7 +229,8 @@ def test_stress_maps_slice_and_series(tmp_path):
     z_e = np.linspace(0, 0.5, 6)
     rr, zz = np.meshgrid(0.5 * (r_e[1:] + r_e[:-1]), 0.5 * (z_e[1:] + z_e[:-1]), indexing="ij")
     fields = {"sigma_zz": 1e5 + 1e5 * zz, "sigma_rr": 5e4 + 0 * rr, "porosity": 0.4 + 0.01 * rr}
-    fig = plot_stress_maps(tmp_path / "maps.png", r_e, z_e, fields, cone=(0.2, 0.0356), extra=("porosity",))
+    fig = plot_stress_maps(tmp_path / "maps.png", r_e, z_e, fields, cone=(0.2, Penetrometer(diameter=0.0356)),
+                           extra=("porosity",))
     assert (tmp_path / "maps.png").stat().st_size > 10_000
     quad = fig.axes[0].collections[0]
     np.testing.assert_allclose(np.asarray(quad.get_array()).reshape(5, 6), fields["sigma_zz"].T / 1e3)

@@ -184,7 +184,7 @@ def _sums(sim):
     bad = pair_moments(sim.pair_p, sim.pair_q, sim.n_pairs, s.x, s.shift, s.v, s.w, s.radius, s.mass, s.mu_r,
                        n, sim.domain.ghost_owner, sim.params, sim.ht, sim.hr, sim.inv_q, s_int, f_int, c_pair)
     if sim.walls:
-        table = np.array([wall.row() for wall in sim.walls])
+        table = np.array([wall.pack() for wall in sim.walls])
         wbad = wall_moments(n, s.x, s.v, s.w, s.radius, s.mass, s.mu_r, table, sim.wall_params, s.wall_ht,
                             s.wall_hr, sim.inv_q, s_int, f_int, c_wall)
         bad = bad if bad >= 0 else wbad

@@ -135,21 +135,14 @@ def plot_profile(path, depth, qc, fs=None, steady=None, correlation=None, title:
     return fig
 
 
-def cone_outline(tip_z: float, diameter: float, z_top: float, tip_angle_deg: float = 60.0):
-    """(r, z) polyline [m] of the penetrometer's meridian section: apex at (0, tip_z), pointing down, the
-    conical tip up to its base radius, then the shaft up to z_top."""
-    rc = 0.5 * diameter
-    h = rc / math.tan(math.radians(0.5 * tip_angle_deg))
-    return np.array([0.0, rc, rc, 0.0]), np.array([tip_z, tip_z + h, max(z_top, tip_z + h), max(z_top, tip_z + h)])
-
-
 def plot_stress_maps(path, r_edges, z_edges, fields: dict, cone=None, extra=(), title: str | None = None,
                      cmap: str = "viridis"):
     """Maps in the (r, z) plane of sigma_zz and sigma_rr [kPa] (compression positive) and of the ``extra``
     fields named (e.g. "porosity", "coordination", "sigma_tt"), with the cone outline.
 
     r_edges, z_edges: cell edges [m]; fields: (n_r, n_z) arrays as vcc.analysis.fields.axisymmetric_fields returns;
-    cone: (tip_z [m], diameter [m]) of the penetrometer (apex down), or None.
+    cone: (apex_z [m], cone.Penetrometer) of the penetrometer (apex down; its outline from
+    Penetrometer.outline), or None.
     """
     r_edges = _vector("r_edges", r_edges)
     z_edges = _vector("z_edges", z_edges)
@@ -169,8 +162,8 @@ def plot_stress_maps(path, r_edges, z_edges, fields: dict, cone=None, extra=(), 
         mesh = ax.pcolormesh(r_edges, z_edges, np.ma.masked_invalid(data).T, cmap=cmap, shading="flat")
         fig.colorbar(mesh, ax=ax, label=f"{name} [{shown}]", shrink=0.85)
         if cone is not None:
-            tip_z, diameter = cone
-            rr, zz = cone_outline(float(tip_z), float(diameter), float(z_edges[-1]))
+            apex_z, pen = cone
+            rr, zz = pen.outline(float(apex_z), float(z_edges[-1]))
             ax.fill(rr, zz, color="0.5", ec="k", lw=1.0, gid="cone")
         ax.set_xlabel("r [m]")
         ax.set_aspect("equal")

@@ -22,11 +22,13 @@ import os
 
 import numpy as np
 
+from vcc.engine.state import SNAPSHOT, units
+
 FORMAT = "vcc-results"
 VERSION = 1
 
-PARTICLE_UNITS = {"x": "m", "radius": "m", "zone": "1", "psi": "1", "mu_r": "1", "rotation": "rad", "v": "m/s",
-                  "gid": "1"}
+# units of the particle snapshots: the snapshot fields of the one schema
+PARTICLE_UNITS = units(SNAPSHOT)
 
 
 def _unit_of(name: str) -> str:

@@ -17,8 +17,9 @@ import time
 
 import numpy as np
 
-from vcc.chamber.prepare import run_consolidation
 from vcc.chamber.penetrate import penetrate, penetrometer_from_job
+from vcc.chamber.prepare import run_consolidation
+from vcc.engine.state import SNAPSHOT, fields_with
 
 
 def _grid(job):
@@ -33,8 +34,7 @@ def _grid(job):
 
 
 def _snapshot(sim):
-    names = ("gid", "x", "radius", "zone", "psi", "mu_r", "rotation", "v")
-    out = {k: sim.ordered(k) for k in names}
+    out = {k: sim.ordered(k) for k in fields_with(SNAPSHOT)}
     return out if out["gid"] is not None else None
 
 
@@ -205,7 +205,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     end = r["fields"].get("end")
     if end is not None:
         p = os.path.join(out_dir, f"{name}_stress_maps.png")
-        plots.plot_stress_maps(p, end["r_edges"], end["z_edges"], end, cone=(apex_z, pen.diameter))
+        plots.plot_stress_maps(p, end["r_edges"], end["z_edges"], end, cone=(apex_z, pen))
         out.append(p)
         p = os.path.join(out_dir, f"{name}_fields.vts")
         cells = {k: v for k, v in end.items() if np.shape(v) == np.shape(end["sigma_zz"])}
@@ -240,8 +240,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
                                   title=f"{name}: particle rotation after penetration [rad]")
         out.append(p)
     p = os.path.join(out_dir, f"{name}_cone.vtp")
-    vtk.write_cone_vtk(p, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), tip_angle_deg=math.degrees(pen.apex_angle),
-                       diameter=pen.diameter, shaft_length=job.chamber.height)
+    vtk.write_cone_vtk(p, pen, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), shaft_length=job.chamber.height)
     out.append(p)
     if steady is not None:
         from vcc.analysis.robertson import plot_charts, write_csv

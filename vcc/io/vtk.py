@@ -13,6 +13,7 @@ import os
 
 import numpy as np
 
+from vcc.engine.state import units
 from vcc.units import FIELD_UNITS as UNITS
 
 
@@ -37,10 +38,11 @@ def _named(name: str, unit: str | None = None) -> str:
     return f"{name} [{unit if unit is not None else UNITS.get(name, '-')}]"
 
 
-# units of the usual per-grain arrays
-PARTICLE_UNITS = {"radius": "m", "psi": "-", "mu_r": "-", "zone": "-", "rotation": "rad", "velocity": "m/s",
-                  "v": "m/s", "w": "rad/s", "omega": "rad/s", "gid": "-", "contacts": "-", "mass": "kg",
-                  "displacement": "m", "force": "N", "stress": "Pa"}
+# units of the usual per-grain arrays: the particle fields of the one schema (dimensionless shown as "-"),
+# and arrays derived from them
+PARTICLE_UNITS = {name: ("-" if unit == "1" else unit) for name, unit in units().items()}
+PARTICLE_UNITS.update({"velocity": "m/s", "omega": "rad/s", "contacts": "-", "displacement": "m", "force": "N",
+                       "stress": "Pa"})
 
 
 def write_particles_vtk(path, x, radius, **point_arrays) -> str:
