@@ -69,10 +69,13 @@ def test_penetrometer_refuses_bad_values_naming_the_field(field, value):
         Penetrometer(**{field: value})
 
 
-def test_contact_with_tip_sleeve_and_shaft_matches_the_reference_distance():
+@pytest.mark.parametrize("apex_deg", [60.0, 90.0])
+def test_contact_with_tip_sleeve_and_shaft_matches_the_reference_distance(apex_deg):
     """Every grain near the penetrometer feels kn x (r - d) along the outward normal of an independent
-    distance function (apex, generator, base rim, sleeve, shaft), on the part that owns that surface."""
-    pen = Penetrometer(diameter=0.02, sleeve_length=0.03, shaft_length=0.05, kn=KN, ks=KN)
+    distance function (apex, generator, base rim, sleeve, shaft), on the part that owns that surface; for the
+    standard 60 deg tip and a blunt 90 deg one (the kernel takes every number from the Penetrometer)."""
+    pen = Penetrometer(diameter=0.02, apex_angle=math.radians(apex_deg), sleeve_length=0.03, shaft_length=0.05,
+                       kn=KN, ks=KN)
     r = 0.002
     rng = np.random.default_rng(4)
     pts = _points_near_surface(pen, 400, r, rng)
@@ -87,6 +90,10 @@ def test_contact_with_tip_sleeve_and_shaft_matches_the_reference_distance():
     x, pts, theta = x[keep], pts[keep], theta[keep]
     assert len(x) > 60
     walls = penetrometer_walls(pen, apex, _grain_model())
+    # the walls are the Penetrometer's numbers: the tip's (radius, half angle, height), the parts' spans
+    tip_wall = walls[0]
+    assert (tip_wall.radius, tip_wall.half_angle, tip_wall.height) == (pen.radius, pen.half_angle, pen.tip_height)
+    assert [w.span for w in walls[1:]] == [pen.spans()["sleeve"], pen.spans()["shaft"]]
     for w in walls:
         w.velocity = np.zeros(3)        # static: the force is the spring alone
     sim = _sim(x, r, walls)
