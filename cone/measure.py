@@ -11,23 +11,26 @@ from dataclasses import dataclass
 import numpy as np
 
 
-def sector_factor(sector_deg: float) -> float:
-    """Full circle / modelled sector [-]: a 90 deg sector carries a quarter of the cone's force."""
-    if not (0.0 < sector_deg <= 360.0):
-        raise ValueError(f"sector = {sector_deg!r} is not allowed: an angle in (0, 360] [deg]")
-    return 360.0 / sector_deg
+FULL_CIRCLE = 2.0 * math.pi   # [rad]: the modelled sector of a whole chamber
 
 
-def tip_resistance(axial_force, diameter: float, sector_deg: float = 360.0):
-    """qc [Pa] = axial force on the tip [N] x (360/sector) / (pi d_c^2 / 4)."""
-    return np.asarray(axial_force, float) * sector_factor(sector_deg) / (math.pi * 0.25 * diameter**2)
+def sector_factor(sector: float) -> float:
+    """Full circle / modelled sector [-] (sector [rad]): a pi/2 sector carries a quarter of the cone's force."""
+    if not (0.0 < sector <= FULL_CIRCLE):
+        raise ValueError(f"sector = {sector!r} is not allowed: an angle in (0, 2 pi] [rad]")
+    return FULL_CIRCLE / sector
 
 
-def sleeve_friction(axial_force, diameter: float, length: float, sector_deg: float = 360.0):
-    """fs [Pa] = axial (friction) force on the sleeve [N] x (360/sector) / (pi d_c L_s)."""
+def tip_resistance(axial_force, diameter: float, sector: float = FULL_CIRCLE):
+    """qc [Pa] = axial force on the tip [N] x (2 pi / sector) / (pi d_c^2 / 4); sector [rad]."""
+    return np.asarray(axial_force, float) * sector_factor(sector) / (math.pi * 0.25 * diameter**2)
+
+
+def sleeve_friction(axial_force, diameter: float, length: float, sector: float = FULL_CIRCLE):
+    """fs [Pa] = axial (friction) force on the sleeve [N] x (2 pi / sector) / (pi d_c L_s); sector [rad]."""
     if not length > 0:
         raise ValueError(f"sleeve length = {length!r} is not allowed: fs needs a frictional sleeve > 0 [m]")
-    return np.asarray(axial_force, float) * sector_factor(sector_deg) / (math.pi * diameter * length)
+    return np.asarray(axial_force, float) * sector_factor(sector) / (math.pi * diameter * length)
 
 
 def friction_ratio(fs, qc):

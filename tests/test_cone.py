@@ -149,9 +149,9 @@ def test_qc_fs_and_sector_scaling():
     d = 0.0356
     area = math.pi * d * d / 4
     assert tip_resistance(1000.0, d) == pytest.approx(1000.0 / area)
-    assert tip_resistance(250.0, d, 90.0) == pytest.approx(1000.0 / area)     # a quarter of the cone
+    assert tip_resistance(250.0, d, math.radians(90.0)) == pytest.approx(1000.0 / area)   # a quarter of the cone
     assert sleeve_friction(10.0, d, 0.1337) == pytest.approx(10.0 / (math.pi * d * 0.1337))
-    assert sector_factor(180.0) == 2.0
+    assert sector_factor(math.radians(180.0)) == 2.0
     with pytest.raises(ValueError, match="sector"):
         sector_factor(0.0)
 

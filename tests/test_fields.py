@@ -23,12 +23,20 @@ from vcc import Box, ContactModel, CylinderWall, LinearSpring, Particles, PlaneW
     RunSettings, Simulation
 from vcc.analysis.fields import (axisymmetric_fields, cell_volumes, contact_sums, fields_from_particles, gather_particles,
                         particle_stress_moments, sphere_cell_volumes, volume_average_stress, _GL_W, _GL_X)
-from vcc.lab.servo import FixedWall, StressServo, chamber_walls
+from vcc.chamber.walls import FULL_CIRCLE, attach_to_walls, chamber_walls
+from vcc.lab.servo import FixedWall, StressServo
 from vcc.engine.walls import ConeTipWall, ShaftWall
 
 RHO = 2500.0      # [kg/m^3]
 KN = 1e5          # [N/m]
 SPACING = 2.05e-3  # lattice spacing of the loose starting packings [m]
+
+
+def _chamber(bc, radius, z0, z1, n_rings, sigma_v, sigma_h, friction=None, **servo):
+    """(bottom, top, rings) of the one chamber builder (vcc.chamber.walls), P-law servos for ``bc``."""
+    walls = chamber_walls(radius, z0, z1, n_rings, friction=friction)
+    attach_to_walls(walls, bc, sigma_v, sigma_h, FULL_CIRCLE, **{"integral": 0.0, **servo})
+    return walls[0], walls[1], walls[2:]
 
 
 def _model(mu=0.5, rolling=None):
@@ -259,8 +267,8 @@ def chamber():
     """450 grains in a cylinder (plates + one lateral ring, frictionless): dense (no friction, 10 kPa), then
     mu = 0.5 at sigma_v = sigma_h = 20 kPa (BC1, isotropic), walls fixed, at rest (static equilibrium)."""
     x, r = _jittered(_cylinder_centres(9.5e-3, 10), np.random.default_rng(2))
-    bottom, top, rings = chamber_walls("BC1", 9.5e-3, 0.0, 10 * SPACING, 1, 1e4, 1e4, max_speed=0.3,
-                                       approach_speed=0.3, friction=0.0)
+    bottom, top, rings = _chamber("BC1", 9.5e-3, 0.0, 10 * SPACING, 1, 1e4, 1e4, max_speed=0.3,
+                                  approach_speed=0.3, friction=0.0)
     walls = (bottom, top, *rings)
     sim = _sim(Particles(x=x, radius=r, density=RHO), walls, mu=0.0)
     servos = [w.controller for w in walls]
@@ -329,7 +337,7 @@ def test_cylindrical_frame_of_known_tensors():
     # sigma_zz = 0; (2) tau e_r (x) e_z (not symmetric) -> sigma_rz = tau, sigma_zr = 0 (index order: face
     # normal first); (3) isotropic p I -> sigma_rr = sigma_tt = sigma_zz = p. Exact to 1e-12.
     rng = np.random.default_rng(3)
-    n, sector = 400, 90.0
+    n, sector = 400, math.radians(90.0)
     rho = np.sqrt(rng.uniform(2e-3**2, 5e-3**2, n))
     th = rng.uniform(0, math.pi / 2, n)
     x = np.stack([1e-3 + rho * np.cos(th), -2e-3 + rho * np.sin(th), rng.uniform(0, 3e-3, n)], 1)
@@ -419,7 +427,7 @@ def test_bad_grid_input_names_the_field():
     with pytest.raises(ValueError, match=r"r_edges\[0\]"):
         fields_from_particles(x, [1e-3], np.zeros((1, 3, 3)), [-1, 1], [0, 1])
     with pytest.raises(ValueError, match="sector"):
-        cell_volumes([0, 1], [0, 1], sector=400.0)
+        cell_volumes([0, 1], [0, 1], sector=math.radians(400.0))
     with pytest.raises(ValueError, match="porosity"):
         fields_from_particles(x, [1e-3], np.zeros((1, 3, 3)), [0, 1], [0, 1], porosity="mc")
     with pytest.raises(ValueError, match="rotation"):
@@ -434,8 +442,8 @@ def _mpi_case(out_path):
     then the 3 x 3 fields and every grain's moment, written by rank 0 to ``out_path`` (.npz)."""
     from domain import make_domain
     x, r = _jittered(_cylinder_centres(9.5e-3, 10), np.random.default_rng(4))
-    bottom, top, rings = chamber_walls("BC1", 9.5e-3, 0.0, 10 * SPACING, 2, 2e4, 2e4, max_speed=0.3,
-                                       approach_speed=0.3, friction=0.0)
+    bottom, top, rings = _chamber("BC1", 9.5e-3, 0.0, 10 * SPACING, 2, 2e4, 2e4, max_speed=0.3,
+                                  approach_speed=0.3, friction=0.0)
     sim = _sim(Particles(x=x, radius=r, density=RHO), (bottom, top, *rings), domain=make_domain(None, verbose=False))
     sim.run(800)
     f = axisymmetric_fields(sim, np.linspace(0, 8e-3, 4), np.linspace(0, 0.02, 4),

@@ -12,8 +12,9 @@ import numpy as np
 import pytest
 
 from vcc import ContactModel, CylinderWall, LinearSpring, Particles, PlaneWall, RunSettings, Simulation, WallReading
-from vcc.lab.servo import (BOUNDARY_CONDITIONS, FixedWall, StressServo, boundary_controllers, chamber_walls,
-                       lateral_rings)
+from vcc.chamber.walls import (BOUNDARY_CONDITIONS, FULL_CIRCLE, STRESS, attach_to_walls, boundary_controllers,
+                               chamber_walls)
+from vcc.lab.servo import FixedWall, StressServo
 
 R = 1.0e-3
 RHO = 2500.0
@@ -23,6 +24,14 @@ def _sim(particles, kn, walls, dt, mu=0.5, alpha=0.7):
     model = ContactModel(LinearSpring(kn=kn, ks=kn / 2), friction=mu)
     return Simulation(particles, model, RunSettings(dt=dt, local_damping=alpha), walls=walls, verbose=False,
                       failure_path=None)
+
+
+def _chamber(bc, radius, z0, z1, n_rings, sigma_v, sigma_h, friction=None, sector=FULL_CIRCLE, **servo):
+    """(bottom, top, rings) of the one chamber builder (vcc.chamber.walls) driven for ``bc``; the P-law servo
+    of these tests (no integral action unless asked)."""
+    walls = chamber_walls(radius, z0, z1, n_rings, sector=sector, friction=friction)
+    attach_to_walls(walls, bc, sigma_v, sigma_h, sector, **{"integral": 0.0, **servo})
+    return walls[0], walls[1], [w for w in walls if isinstance(w, CylinderWall)]
 
 
 def _servos(walls):
@@ -163,31 +172,38 @@ def test_boundary_condition_table():
             assert c["top"].target_stress == 2e5 and c["top"] is not c["bottom"]
         if lateral is StressServo:
             assert c["lateral"][0].target_stress == 1e5
-    rings = lateral_rings(0.6, 0.0, 1.0, 4, sigma_h=1e5, max_speed=0.1)
+    _, _, rings = _chamber("BC1", 0.6, 0.0, 1.0, 4, 2e5, 1e5, max_speed=0.1)
     assert [r.span for r in rings] == [(-np.inf, 0.25), (0.25, 0.5), (0.5, 0.75), (0.75, np.inf)]
     assert all(isinstance(r.controller, StressServo) for r in rings)
     assert len({id(r.controller) for r in rings}) == 4
-    # the end rings reach beyond [z0, z1) for contact, but their area is their nominal 0.25 m span
+    # the end rings reach beyond [z0, z1) for contact, but their area is their quarter of the plates' distance
     assert rings[0].controller.current_area(rings[0]) == pytest.approx(2 * math.pi * 0.6 * 0.25, rel=1e-12)
 
 
 def test_chamber_areas_follow_the_walls():
-    # chamber_walls: plates' area pi R^2 with R the rings' mean current radius; ring area 2 pi R h with h
-    # its nominal span clipped to the plates; a ring wholly beyond a plate is inactive (speed 0, at target).
-    bottom, top, rings = chamber_walls("BC1", 0.5, 0.0, 0.9, 3, 2e5, 1e5, max_speed=0.1)
+    # The one chamber convention (vcc.chamber.walls): the plates' area pi R^2 with R the rings' mean current
+    # radius; ring k's area 2 pi R h with R its current radius and h the k-th of n equal parts of the current
+    # distance between the plates (their sum: the lateral area between the plates); a sector scales every
+    # area by sector / 2 pi. Zero-strain plates report their stress on the same area.
+    bottom, top, rings = _chamber("BC1", 0.5, 0.0, 0.9, 3, 2e5, 1e5, max_speed=0.1)
     assert [r.span for r in rings] == [(-np.inf, 0.3), (0.3, 0.6), (0.6, np.inf)]
     assert top.controller.current_area(top) == pytest.approx(math.pi * 0.25, rel=1e-12)
     rings[0].radius = 0.44                        # mean radius 0.48
     assert top.controller.current_area(top) == pytest.approx(math.pi * 0.48**2, rel=1e-12)
-    top.point = np.array([0.0, 0.0, 0.75])        # the top plate moved down into ring 2
+    top.point = np.array([0.0, 0.0, 0.75])        # the plates moved in: 0.65 m between them
     bottom.point = np.array([0.0, 0.0, 0.1])
     areas = [q.controller.current_area(q) for q in rings]
-    assert areas == pytest.approx([2 * math.pi * 0.44 * 0.2, 2 * math.pi * 0.5 * 0.3, 2 * math.pi * 0.5 * 0.15],
-                                  rel=1e-12)
-    top.point = np.array([0.0, 0.0, 0.55])        # ... and below ring 2
-    sv = rings[2].controller
-    assert sv(rings[2], _reading(0.0, 0.0, contacts=0), 1e-6) == 0.0
-    assert sv.measured_stress is None and sv.at_target()
+    h = 0.65 / 3
+    assert areas == pytest.approx([2 * math.pi * 0.44 * h, 2 * math.pi * 0.5 * h, 2 * math.pi * 0.5 * h], rel=1e-12)
+    rings[0].radius = 0.5
+    assert sum(q.controller.current_area(q) for q in rings) == pytest.approx(2 * math.pi * 0.5 * 0.65, rel=1e-12)
+    # a 90 deg sector: the two symmetry planes, every area a quarter
+    walls = chamber_walls(0.5, 0.0, 0.9, 3, sector=0.5 * math.pi)
+    assert [w.name for w in walls] == ["bottom", "top", "ring0", "ring1", "ring2", "sym_y", "sym_x"]
+    ctl = attach_to_walls(walls, "BC4", None, 1e5, 0.5 * math.pi, max_speed=0.1)
+    assert isinstance(ctl["top"], FixedWall) and isinstance(ctl["ring1"], StressServo)
+    assert ctl["top"].current_area(walls[1]) == pytest.approx(math.pi * 0.25 / 4, rel=1e-12)
+    assert ctl["ring1"].current_area(walls[3]) == pytest.approx(2 * math.pi * 0.5 * 0.3 / 4, rel=1e-12)
 
 
 @pytest.mark.parametrize("call, field", [
@@ -212,10 +228,10 @@ def test_chamber_areas_follow_the_walls():
     (lambda: boundary_controllers("BC3", 1e5, None, max_speed=0.1), "boundary_controllers.plate_area"),
     (lambda: boundary_controllers("BC1", 1e5, 1e5, plate_area=1.0), "boundary_controllers.max_speed"),
     (lambda: boundary_controllers("BC2", None, None, n_rings=0), "boundary_controllers.n_rings"),
-    (lambda: lateral_rings(0.5, 1.0, 0.0, 3), "lateral_rings.z1"),
-    (lambda: lateral_rings(-0.5, 0.0, 1.0, 3), "lateral_rings.radius"),
-    (lambda: lateral_rings(0.5, 0.0, 1.0, 0), "lateral_rings.n_rings"),
-    (lambda: lateral_rings(0.5, 0.0, 1.0, 2, controllers=[FixedWall()]), "lateral_rings.controllers"),
+    (lambda: chamber_walls(0.5, 1.0, 0.0, 3), "chamber_walls.z1"),
+    (lambda: chamber_walls(-0.5, 0.0, 1.0, 3), "chamber_walls.radius"),
+    (lambda: chamber_walls(0.5, 0.0, 1.0, 0), "chamber_walls.n_rings"),
+    (lambda: chamber_walls(0.5, 0.0, 1.0, 2, sector=math.radians(45.0)), "chamber_walls.sector"),
 ])
 def test_validation_errors_name_the_field(call, field):
     with pytest.raises(ValueError, match=field.replace(".", r"\.")):
@@ -385,8 +401,8 @@ def dense_chamber():
     (kn = 1e5 N/m, cap 0.3 m/s), then run 2000 steps more. Returns the state and the chamber geometry."""
     rc, nz, s = 9.5e-3, 10, 2.05e-3
     x, r = _cylinder_lattice(rc, nz, s)
-    bottom, top, rings = chamber_walls("BC1", rc, 0.0, nz * s, 1, 1e4, 1e4, max_speed=0.3, approach_speed=0.3,
-                                       friction=0.0)
+    bottom, top, rings = _chamber("BC1", rc, 0.0, nz * s, 1, 1e4, 1e4, max_speed=0.3, approach_speed=0.3,
+                                  friction=0.0)
     sim = _sim(Particles(x=x, radius=r, density=RHO), 1e5, (bottom, top, *rings), dt=1.3e-6, mu=0.0)
     consolidated, _ = _run_until_settled(sim, _servos((bottom, top, *rings)), window=1, max_steps=60000)
     sim.run(2000)
@@ -404,14 +420,14 @@ def test_chamber_boundary_conditions_in_a_packing(dense_chamber, bc):
     # balance); largest overlap < 1 % of the radius. Reported: the stresses on the fixed walls (K0 for BC3).
     ch = dense_chamber
     target = 2e4
-    bottom, top, rings = chamber_walls(bc, ch["radius"], ch["z0"], ch["z1"], 3, target, target, max_speed=0.1,
-                                       approach_speed=0.1, friction=0.0)
+    bottom, top, rings = _chamber(bc, ch["radius"], ch["z0"], ch["z1"], 3, target, target, max_speed=0.1,
+                                  approach_speed=0.1, friction=0.0)
     walls = (bottom, top, *rings)
     p = Particles(x=ch["x"], radius=ch["r"], density=RHO, v=ch["v"], w=ch["w"])
     sim = _sim(p, 1e5, walls, dt=1.3e-6)
     servos = _servos(walls)
     plates, lateral = BOUNDARY_CONDITIONS[bc]
-    assert len(servos) == (2 if plates == "stress" else 0) + (3 if lateral == "stress" else 0)
+    assert len(servos) == (2 if plates == STRESS else 0) + (3 if lateral == STRESS else 0)
     fixed = [w for w in walls if isinstance(w.controller, FixedWall)]
     where = [(w.point.copy(), getattr(w, "radius", None)) for w in fixed]
     if servos:

@@ -56,4 +56,4 @@ def test_bad_spec_names_the_field():
     with pytest.raises(ValueError, match="SpecimenSpec.porosity"):
         SpecimenSpec(0.05, 0.1, zones, scaling.ticino_ts4(), porosity=0.9)
     with pytest.raises(ValueError, match="SpecimenSpec.sector"):
-        SpecimenSpec(0.05, 0.1, zones, scaling.ticino_ts4(), porosity=0.4, sector=45)
+        SpecimenSpec(0.05, 0.1, zones, scaling.ticino_ts4(), porosity=0.4, sector=math.radians(45.0))

@@ -74,7 +74,7 @@ def test_grid_vtr_and_revolved_vts(tmp_path):
     ir = np.searchsorted(r_e, c[:, 0]) - 1
     iz = np.searchsorted(z_e, c[:, 2]) - 1
     np.testing.assert_array_equal(g.cell_data["sigma_zz [Pa]"], val[ir, iz])
-    s = pv.read(write_grid_vtk(tmp_path / "f.vts", r_e, z_e, fields, n_theta=16, sector=90.0))
+    s = pv.read(write_grid_vtk(tmp_path / "f.vts", r_e, z_e, fields, n_theta=16, sector=math.radians(90.0)))
     assert s.n_cells == 4 * 16 * 3
     c = s.cell_centers().points
     rho = np.hypot(c[:, 0], c[:, 1])

@@ -24,7 +24,7 @@ Stress of a cell (compression POSITIVE, the geomechanics sign):
 
 with Q_i the rotation into the local cylindrical frame (e_r, e_theta, e_z) of particle i about the axis,
 sigma[a, b] = force component b per area of normal a (sigma_rz: z-force on a face of normal e_r).
-V_cell = sector/360 pi (r1^2 - r0^2) (z1 - z0).
+V_cell = sector/2 pi x pi (r1^2 - r0^2) (z1 - z0) (sector [rad]).
 """
 from __future__ import annotations
 
@@ -33,6 +33,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numba import njit
+
+from cone import FULL_CIRCLE
 
 from vcc.engine.contact.core import contact_force
 from vcc.engine.forces import _LIMIT, _to_fixed, wall_geometry
@@ -252,15 +254,15 @@ def _check_grid(r_edges, z_edges, sector):
     z_edges = _edges("z_edges", z_edges)
     if r_edges[0] < 0:
         raise ValueError(f"r_edges[0] = {r_edges[0]!r} is not allowed: radii start at >= 0 [m]")
-    if not (isinstance(sector, (int, float)) and 0.0 < sector <= 360.0):
-        raise ValueError(f"sector = {sector!r} is not allowed: the modelled sector angle in (0, 360] [deg]")
+    if not (isinstance(sector, (int, float)) and 0.0 < sector <= FULL_CIRCLE):
+        raise ValueError(f"sector = {sector!r} is not allowed: the modelled sector angle in (0, 2 pi] [rad]")
     return r_edges, z_edges
 
 
-def cell_volumes(r_edges, z_edges, sector: float = 360.0) -> np.ndarray:
-    """(n_r, n_z) volumes [m^3] of the annular cells: sector/360 pi (r1^2 - r0^2) (z1 - z0)."""
+def cell_volumes(r_edges, z_edges, sector: float = FULL_CIRCLE) -> np.ndarray:
+    """(n_r, n_z) volumes [m^3] of the annular cells: sector/2 pi x pi (r1^2 - r0^2) (z1 - z0), sector [rad]."""
     r_edges, z_edges = _check_grid(r_edges, z_edges, sector)
-    ring = math.pi * np.diff(r_edges**2) * sector / 360.0
+    ring = math.pi * np.diff(r_edges**2) * (sector / FULL_CIRCLE)
     return ring[:, None] * np.diff(z_edges)[None, :]
 
 
@@ -369,13 +371,13 @@ def sphere_cell_volumes(rho, zc, radius, r_edges, z_edges, gl_x, gl_w, out):
                     inner = outer
 
 
-def fields_from_particles(x, radius, moments, r_edges, z_edges, axis_point=(0.0, 0.0, 0.0), sector=360.0,
+def fields_from_particles(x, radius, moments, r_edges, z_edges, axis_point=(0.0, 0.0, 0.0), sector=FULL_CIRCLE,
                           contacts=None, wall_contacts=None, rotation=None, porosity="exact") -> dict:
     """Fields on the (r, z) grid from per-particle arrays (any order, all particles): rank-free numpy.
 
     x: (N, 3) centres [m]; radius: (N,) [m]; moments: (N, 3, 3) stress moments s_i [N m] (global frame);
     r_edges, z_edges: cell edges [m] (radius from the vertical axis through axis_point, height z);
-    sector: modelled sector [deg]; contacts / wall_contacts: (N,) contact counts [-]; rotation: (N,)
+    sector: modelled sector [rad]; contacts / wall_contacts: (N,) contact counts [-]; rotation: (N,)
     accumulated rotation angle of each grain [rad]; porosity: "exact" (sphere-cell intersection volumes) or
     "centre" (whole grains by their centre's cell).
 
@@ -436,13 +438,13 @@ def fields_from_particles(x, radius, moments, r_edges, z_edges, axis_point=(0.0,
     return out
 
 
-def axisymmetric_fields(sim, r_edges, z_edges, axis_point=(0.0, 0.0, 0.0), sector: float = 360.0,
+def axisymmetric_fields(sim, r_edges, z_edges, axis_point=(0.0, 0.0, 0.0), sector: float = FULL_CIRCLE,
                         rotation=None, porosity: str = "exact") -> dict | None:
     """Collective: the (r, z) fields of :func:`fields_from_particles` for the particles of ``sim`` on rank 0
     (None on the others); the same numbers on any rank count.
 
     r_edges, z_edges: cell edges [m]; axis_point: a point on the (vertical) chamber axis [m] (its z is not
-    used); sector [deg]; rotation: (N_global,) accumulated rotation angle per grain [rad] ordered by global
+    used); sector [rad]; rotation: (N_global,) accumulated rotation angle per grain [rad] ordered by global
     id (as sim.ordered returns), needed on rank 0 only, or None (no rotation field).
     """
     r_edges, z_edges = _check_grid(r_edges, z_edges, sector)

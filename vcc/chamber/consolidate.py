@@ -1,8 +1,8 @@
 """Consolidation of a chamber specimen to (sigma_v, sigma_h) under a boundary condition BC1-BC4.
 
-The plates and the lateral rings get controllers from vcc.lab.servo (stress servos with stiffness-adaptive
-gain, or zero-strain walls) and the run goes on until every stress-controlled wall is within the tolerance
-of its target AND the unbalanced-force ratio (mean |net force| on a grain over the mean wall contact force)
+The plates and the lateral rings get their controllers from vcc.chamber.walls (stress servos with
+stiffness-adaptive gain, or zero-strain walls; sector [rad]) and the run goes on until every stress-controlled
+wall is within the tolerance of its target AND the unbalanced-force ratio (mean |net force| on a grain over the mean wall contact force)
 is below its limit, on ``hold_checks`` checks in a row. Reported: wall stresses, porosity (exact, from the
 chamber volume), void ratio, relative density (from emin/emax), coordination, unbalanced-force ratio.
 """
@@ -12,9 +12,10 @@ import math
 import time
 from dataclasses import dataclass, field
 
-from vcc.engine.walls import CylinderWall, PlaneWall
+from vcc.chamber.job import BOUNDARY_CONDITIONS
+from vcc.chamber.walls import FULL_CIRCLE, attach_boundary, chamber_volume
 from vcc.lab.measure import unbalanced_ratio
-from vcc.lab.servo import BOUNDARY_CONDITIONS, FixedWall, StressServo, boundary_controllers
+from vcc.lab.servo import StressServo
 
 
 @dataclass
@@ -46,71 +47,8 @@ class ConsolidationReport:
         return "\n".join(lines)
 
 
-def _walls(sim):
-    planes = {w.name: w for w in sim.walls if isinstance(w, PlaneWall)}
-    rings = [w for w in sim.walls if isinstance(w, CylinderWall)]
-    return planes["bottom"], planes["top"], rings
-
-
-# integral action of the chamber servos (vcc.lab.servo.StressServo): removes the P-law's steady lag (~0.8 %)
-CHAMBER_SERVO_INTEGRAL = 1e-3
-
-
-def attach_boundary(sim, bc: str, sigma_v: float | None, sigma_h: float | None, sector: float = 360.0,
-                    max_speed: float | None = None, gain_factor: float = 0.5, tolerance: float = 0.01,
-                    integral: float = CHAMBER_SERVO_INTEGRAL) -> dict:
-    """Give the chamber's plates and rings their controllers for ``bc``; returns {wall name: controller}."""
-    if max_speed is None:
-        max_speed = 1e-4 * sim.r_min / sim.dt     # a wall moves at most 1e-4 smallest radii per step
-    return attach_to_walls(sim.walls, bc, sigma_v, sigma_h, sector, max_speed, gain_factor, tolerance, integral)
-
-
-def attach_to_walls(walls, bc: str, sigma_v: float | None, sigma_h: float | None, sector: float,
-                    max_speed: float, gain_factor: float = 0.5, tolerance: float = 0.01,
-                    integral: float = CHAMBER_SERVO_INTEGRAL) -> dict:
-    """attach_boundary on a list of walls (the plates 'bottom' and 'top' and the cylinder rings), before a
-    Simulation exists (a restart needs the controllers to put their saved state in)."""
-    planes = {w.name: w for w in walls if isinstance(w, PlaneWall)}
-    bottom, top = planes["bottom"], planes["top"]
-    rings = [w for w in walls if isinstance(w, CylinderWall)]
-    frac = sector / 360.0
-
-    def plate_area(wall):
-        r = sum(ring.radius for ring in rings) / len(rings)
-        return math.pi * r * r * frac
-
-    ctl = boundary_controllers(bc, sigma_v, sigma_h, plate_area=plate_area, n_rings=len(rings),
-                               max_speed=max_speed, gain_factor=gain_factor, tolerance=tolerance, integral=integral)
-    n = len(rings)
-
-    def ring_area(k):
-        def area(wall):
-            z0, z1 = float(bottom.point[2]), float(top.point[2])
-            lo = z0 + (z1 - z0) * k / n
-            hi = z0 + (z1 - z0) * (k + 1) / n
-            return 2.0 * math.pi * wall.radius * (hi - lo) * frac
-        return area
-
-    out = {}
-    for wall, c in ((bottom, ctl["bottom"]), (top, ctl["top"])):
-        wall.controller = c
-        out[wall.name] = c
-    for k, (ring, c) in enumerate(zip(rings, ctl["lateral"])):
-        if isinstance(c, (StressServo, FixedWall)) and c.area_fn is None:
-            c.area_fn = ring_area(k)
-        ring.controller = c
-        out[ring.name] = c
-    return out
-
-
-def chamber_volume(sim, sector: float = 360.0) -> float:
-    bottom, top, rings = _walls(sim)
-    r = sum(ring.radius for ring in rings) / len(rings)
-    return math.pi * r * r * (float(top.point[2]) - float(bottom.point[2])) * sector / 360.0
-
-
 def consolidate(sim, bc: str, sigma_v: float | None, sigma_h: float | None, emin: float, emax: float,
-                sector: float = 360.0, tolerance: float = 0.01, unbalanced: float = 1e-2, check_every: int = 200,
+                sector: float = FULL_CIRCLE, tolerance: float = 0.01, unbalanced: float = 1e-2, check_every: int = 200,
                 max_steps: int = 500_000, hold_checks: int = 3, max_speed: float | None = None,
                 progress=None, stop=None) -> ConsolidationReport:
     """Run until the stress targets and the unbalanced-force ratio hold; see the module docstring.
@@ -140,7 +78,7 @@ def consolidate(sim, bc: str, sigma_v: float | None, sigma_h: float | None, emin
             progress("consolidate", steps, max_steps, stress, ratio)
         if ok_in_row >= hold_checks or (stop is not None and stop()):
             break
-    porosity = 1.0 - solid / chamber_volume(sim, sector)
+    porosity = 1.0 - solid / chamber_volume(sim.walls, sector)
     e = porosity / (1.0 - porosity)
     stress = {name: c.measured_stress for name, c in ctl.items() if getattr(c, "measured_stress", None) is not None}
     return ConsolidationReport(bc, steps, ok_in_row >= hold_checks, stress, targets, porosity, e,

@@ -6,7 +6,7 @@ constant speed. The top plate gets an opening that is always exactly the penetro
 the plate, so no grain can leave between them. The chamber servos keep acting (BC1-BC4).
 
 Measured every step and averaged over each output interval: the axial force on the tip and on the
-sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_e), x 360/sector, with L_e the sleeve's
+sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_e), x 2 pi/sector [rad], with L_e the sleeve's
 length below the top plate, at most its length; NaN until half a diameter of it is in), the number of grains
 touching the tip, the wall stresses and the kinetic energy. Depth is the apex's travel below the top
 surface at the start of the stage.
@@ -19,7 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cone import Penetrometer, inertial_number, sector_factor, sleeve_friction, tip_resistance
+from cone import FULL_CIRCLE, Penetrometer, inertial_number, sector_factor, sleeve_friction, tip_resistance
 
 from vcc.engine.contact import ContactModel, LinearSpring
 from vcc.engine.walls import PlaneWall
@@ -63,7 +63,7 @@ class PenetrationResult:
     seconds: float = 0.0
     interrupted: bool = False
     inertial_number: float = float("nan")
-    sector: float = 360.0
+    sector: float = FULL_CIRCLE        # modelled sector [rad]
 
 
 class _Accumulator:
@@ -90,7 +90,7 @@ class _Accumulator:
         return {k: v / max(self.n, 1) for k, v in self.sums.items()}
 
 
-def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, output_every: int = 200,
+def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = FULL_CIRCLE, output_every: int = 200,
               field_depths=(), fields_fn=None, progress=None, stop=None, d50_near: float | None = None,
               mean_stress: float | None = None, density: float | None = None,
               hold_top: bool = True) -> PenetrationResult:

@@ -9,21 +9,19 @@ checkpoint before stopping.
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 
-import numpy as np
-
-from vcc.chamber.job import Job
 from vcc.chamber.consolidate import consolidate
+from vcc.chamber.job import Job
 from vcc.chamber.specimen import SpecimenSpec, generate
+from vcc.chamber.walls import FULL_CIRCLE, attach_to_walls
 
 
 def specimen_spec(job: Job) -> SpecimenSpec:
     return SpecimenSpec(chamber_radius=0.5 * job.chamber.diameter, height=job.chamber.height,
                         zones=job.multiscale_zones(), gsd=job.sand.distribution, porosity=job.sand.target_porosity,
-                        density=job.sand.density, sector=round(math.degrees(job.chamber.sector)), seed=job.run.seed)
+                        density=job.sand.density, sector=job.chamber.sector, seed=job.run.seed)
 
 
 def shape_assigner(job: Job):
@@ -79,14 +77,13 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     return sim, res, rep, report
 
 
-def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float = 360.0, wall_contact=None,
+def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float = FULL_CIRCLE, wall_contact=None,
                     cone_contacts=None, domain=None, tolerance: float = 0.01, verbose: bool = False):
     """A chamber simulation continuing bit for bit from checkpoint ``path`` (any rank count): the walls are
     rebuilt from the file, the BC servos re-attached (their state restored from the file). A checkpoint
     taken during penetration also holds the penetrometer's walls: ``cone_contacts`` {wall name: ContactModel}
     gives their contact models (code, not stored)."""
     from vcc.io.checkpoint import read_checkpoint, restart
-    from vcc.chamber.consolidate import attach_to_walls
 
     ck = read_checkpoint(path)
     walls = ck.make_walls(without_controllers=True)

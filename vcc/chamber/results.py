@@ -93,7 +93,8 @@ def write_results(path: str, job, *, consolidation: dict | None = None, penetrat
                 d = w.create_dataset(name, data=np.asarray(arr))
                 d.attrs["unit"] = "Pa"
             g.attrs["inertial_number"] = float(penetration.inertial_number)
-            g.attrs["sector_deg"] = float(penetration.sector)
+            g.attrs["sector"] = float(penetration.sector)        # [rad]
+            g.attrs["sector_unit"] = "rad"
             g.attrs["steps"] = int(penetration.steps)
             g.attrs["seconds"] = float(penetration.seconds)
             g.attrs["interrupted"] = bool(penetration.interrupted)

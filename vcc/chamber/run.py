@@ -91,7 +91,7 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
         return {"interrupted": True, "stage": "consolidation", "checkpoint": report["checkpoint"]}
     snapshots = {"consolidated": _snapshot(sim)}
     pen = penetrometer_from_job(job)
-    sector = math.degrees(job.chamber.sector)
+    sector = job.chamber.sector
     r_edges, nz, d50_0 = _grid(job)
     planes = {w.name: w for w in sim.walls}
     bottom, top = planes["bottom"], planes["top"]
@@ -165,7 +165,8 @@ def load_results(path: str) -> dict:
     with h5py.File(path, "r") as f:
         pen = f["penetration"]
         out["correlation"] = dict(pen["correlation"].attrs) if "correlation" in pen else {}
-        out["sector"] = float(pen.attrs["sector_deg"])
+        # [rad]; results written before the sector was stored in radians hold sector_deg
+        out["sector"] = float(pen.attrs["sector"]) if "sector" in pen.attrs else math.radians(pen.attrs["sector_deg"])
         out["fields"] = {label: {k: v[()] for k, v in g.items()} for label, g in f["fields"].items()} \
             if "fields" in f else {}
         out["particles"] = {label: {k: v[()] for k, v in g.items()} for label, g in f["particles"].items()} \

@@ -23,10 +23,11 @@ import numpy as np
 from scaling import MultiScaleZones, porosity_by_zone, sample_specimen_radii
 
 from vcc.chamber.job import POROSITY_RANGE
+from vcc.chamber.walls import FULL_CIRCLE, SECTORS, chamber_walls
 from vcc.engine.contact import ContactModel
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
-from vcc.engine.walls import CylinderWall, PlaneWall
+from vcc.engine.walls import CylinderWall
 from vcc.lab.measure import max_overlap_ratio
 
 
@@ -40,7 +41,7 @@ class SpecimenSpec:
     gsd: object                    # scaling.GrainSizeDistribution (unscaled)
     porosity: float                # target porosity n [-]
     density: float = 2500.0        # grain density [kg/m^3]
-    sector: float = 360.0          # 360, 180 or 90 degrees (planar frictionless symmetry walls)
+    sector: float = FULL_CIRCLE    # 2 pi, pi or pi/2 [rad] (planar frictionless symmetry walls)
     seed: int = 1
 
     def __post_init__(self):
@@ -52,32 +53,29 @@ class SpecimenSpec:
         if not lo < self.porosity < hi:
             raise ValueError(f"SpecimenSpec.porosity = {self.porosity!r} is not allowed: sphere packings lie "
                              f"between about 0.35 (dense) and 0.5 (loose); use a value in ({lo:g}, {hi:g})")
-        if self.sector not in (360.0, 180.0, 90.0, 360, 180, 90):
-            raise ValueError(f"SpecimenSpec.sector = {self.sector!r} is not allowed: one of 360, 180, 90 [deg]")
+        if not any(isinstance(self.sector, (int, float)) and abs(self.sector - s) <= 1e-12 * s for s in SECTORS):
+            raise ValueError(f"SpecimenSpec.sector = {self.sector!r} is not allowed: one of 2 pi, pi, pi/2 [rad] "
+                             "(360, 180, 90 deg)")
+
+    @property
+    def _sector_deg(self) -> float:
+        # the generation's arithmetic is written in degrees (x sector / 360) so that a specimen stays bit for
+        # bit what it was: math.degrees is exact for the three sectors allowed
+        return round(math.degrees(self.sector))
 
 
-def chamber_walls(spec: SpecimenSpec, n_rings: int = 1):
-    """Bottom and top plates, the lateral cylinder (as n_rings rings) and, for sectors, symmetry planes."""
-    walls = [PlaneWall(name="bottom", point=(0, 0, 0), normal=(0, 0, 1)),
-             PlaneWall(name="top", point=(0, 0, spec.height), normal=(0, 0, -1))]
-    edges = np.linspace(0.0, spec.height, n_rings + 1)
-    edges[0], edges[-1] = -np.inf, np.inf
-    for k in range(n_rings):
-        walls.append(CylinderWall(name=f"ring{k}", point=(0, 0, 0), axis=(0, 0, 1), radius=spec.chamber_radius,
-                                  span=(edges[k], edges[k + 1])))
-    if spec.sector <= 180:
-        walls.append(PlaneWall(name="sym_y", point=(0, 0, 0), normal=(0, 1, 0)))
-    if spec.sector <= 90:
-        walls.append(PlaneWall(name="sym_x", point=(0, 0, 0), normal=(1, 0, 0)))
-    return walls
+def specimen_walls(spec: SpecimenSpec, n_rings: int = 1):
+    """The chamber's walls (vcc.chamber.walls.chamber_walls) around ``spec``: plates at 0 and its height."""
+    return chamber_walls(spec.chamber_radius, 0.0, spec.height, n_rings, spec.sector)
 
 
 def _in_sector(x, sector, margin=0.0):
-    """Points at least ``margin`` [m] inside the symmetry planes of a 180 (y >= 0) or 90 (x, y >= 0) sector."""
-    if sector >= 360:
+    """Points at least ``margin`` [m] inside the symmetry planes of a pi (y >= 0) or pi/2 (x, y >= 0) sector
+    [rad]."""
+    if sector > math.pi * (1 + 1e-12):
         return np.ones(len(x), bool)
     ok = x[:, 1] >= margin
-    if sector <= 90:
+    if sector <= 0.5 * math.pi * (1 + 1e-12):
         ok &= x[:, 0] >= margin
     return ok
 
@@ -89,7 +87,7 @@ def lattice_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, r
     x = np.zeros((len(radii), 3))
     spacing = np.zeros(len(radii))
     shrink = 1.0
-    frac = spec.sector / 360.0
+    frac = spec._sector_deg / 360.0
     for k in range(z.n_zones):
         idx = np.flatnonzero(zone == k)
         if not len(idx):
@@ -133,7 +131,7 @@ class SpecimenResult:
 def chamber_volume(spec: SpecimenSpec, walls) -> float:
     """Volume [m^3] enclosed by the plates and the lateral wall (sector fraction included)."""
     height = walls[1].point[2] - walls[0].point[2]
-    return math.pi * walls[2].radius**2 * height * spec.sector / 360.0
+    return math.pi * walls[2].radius**2 * height * spec._sector_deg / 360.0
 
 
 def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float = 0.1, max_stages: int = 20000,
@@ -149,7 +147,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
-    frac = spec.sector / 360.0
+    frac = spec._sector_deg / 360.0
     sample = sample_specimen_radii(spec.gsd, spec.zones, spec.height * frac, spec.porosity, rng)
     radii, zone = sample.radii, sample.zone
     # lay the grains out in a chamber stretched so that the target's solid volume gives porosity + loosen
@@ -161,7 +159,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     x, shrink, spacing = lattice_positions(loose, radii, zone, rng)
     shrink = min(shrink, 0.999)
     parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone)
-    walls = chamber_walls(loose, n_rings)
+    walls = specimen_walls(loose, n_rings)
     probe = ContactModel(contact.law, friction_during, contact.damping, contact.rolling)
     m_min = float((4.0 / 3.0 * math.pi * (radii * shrink) ** 3 * spec.density).min()) * density_scale
     dt = dt_safety * probe.critical_time_step(m_min, float(radii.min() * shrink), float(radii.max()),

@@ -8,10 +8,11 @@ representation (scale array radius, Gaussian radius 1) or a sphere glyph scaled 
 """
 from __future__ import annotations
 
-import math
 import os
 
 import numpy as np
+
+from cone import FULL_CIRCLE
 
 from vcc.engine.state import units
 from vcc.units import FIELD_UNITS as UNITS
@@ -78,11 +79,11 @@ def _grid_arrays(fields, n_r, n_z):
     return out
 
 
-def write_grid_vtk(path, r_edges, z_edges, fields: dict, n_theta: int = 32, sector: float = 360.0) -> str:
+def write_grid_vtk(path, r_edges, z_edges, fields: dict, n_theta: int = 32, sector: float = FULL_CIRCLE) -> str:
     """(r, z) cell fields (arrays (n_r, n_z) as vcc.analysis.fields returns) as VTK cell data.
 
     path ending .vtr: a rectilinear grid in the meridian plane (x = r [m], y = 0, z = z [m]);
-    path ending .vts: the fields revolved about the z axis into n_theta sectors spanning ``sector`` [deg]
+    path ending .vts: the fields revolved about the z axis into n_theta sectors spanning ``sector`` [rad]
     (a structured grid of the chamber, every sector carrying the same values).
     """
     pv = pyvista_module()
@@ -101,9 +102,9 @@ def write_grid_vtk(path, r_edges, z_edges, fields: dict, n_theta: int = 32, sect
     elif path.lower().endswith(".vts"):
         if not (isinstance(n_theta, int) and n_theta >= 1):
             raise ValueError(f"n_theta = {n_theta!r} is not allowed: an integer >= 1")
-        if not (0.0 < sector <= 360.0):
-            raise ValueError(f"sector = {sector!r} is not allowed: an angle in (0, 360] [deg]")
-        th = np.linspace(0.0, math.radians(sector), n_theta + 1)
+        if not (0.0 < sector <= FULL_CIRCLE):
+            raise ValueError(f"sector = {sector!r} is not allowed: an angle in (0, 2 pi] [rad]")
+        th = np.linspace(0.0, sector, n_theta + 1)
         rr, tt, zz = np.meshgrid(r_edges, th, z_edges, indexing="ij")
         grid = pv.StructuredGrid(rr * np.cos(tt), rr * np.sin(tt), zz)
         for name, a in arrays.items():

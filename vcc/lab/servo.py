@@ -1,4 +1,5 @@
-"""Wall controllers for the calibration chamber: PFC-style stress servos and zero-strain (fixed) walls.
+"""Wall controllers: PFC-style stress servos and zero-strain (fixed) walls (the chamber's walls and their
+boundary conditions are built from these in vcc.chamber.walls).
 
 A controller is a callable ``controller(wall, reading, dt) -> normal speed [m/s]`` that
 :meth:`vcc.Simulation.step` calls every step before the wall advances (see :mod:`vcc.engine.walls`):
@@ -32,8 +33,8 @@ In this module's sign convention the commanded speed is therefore
     cylinder:  +G (sigma - sigma_target)   (positive = outwards)
 
 Areas: a plane needs ``area`` [m^2] (or ``area_fn(wall)``, e.g. pi R^2 of a chamber whose lateral wall
-moves); a cylinder ring's area is 2 pi R h with R its *current* radius and h the length of its span (or the
-part of it between the plates, see :func:`lateral_rings`).
+moves); a cylinder ring's area is 2 pi R h with R its *current* radius and h the length of its span (or what
+``area_fn`` says: the chamber's convention is in vcc.chamber.walls).
 
 State: a servo holds only its target (which may be changed between steps, e.g. a ramp) and its last
 stress (``measured_stress``, and the low-pass filtered ``stress`` that the law acts on when ``smoothing`` > 0).
@@ -44,20 +45,11 @@ return / take them as a dict (checkpoint protocol); all else is configuration.
 from __future__ import annotations
 
 import math
-from typing import Callable, Optional, Sequence
+from typing import Callable, Optional
 
 import numpy as np
 
 from vcc.engine.walls import CylinderWall, PlaneWall, Wall, WallReading
-
-BOUNDARY_CONDITIONS = {
-    # bc: (top & bottom, lateral); REFERENCE.md sec. 2
-    "BC1": ("stress", "stress"),
-    "BC2": ("strain", "strain"),
-    "BC3": ("stress", "strain"),
-    "BC4": ("strain", "stress"),
-}
-
 
 def _fail(owner: str, field: str, value, allowed: str):
     raise ValueError(f"{owner}.{field} = {value!r} is not allowed: {allowed}")
@@ -119,9 +111,6 @@ class FixedWall:
 
     def __repr__(self):
         return "FixedWall()"
-
-
-ZeroStrain = FixedWall
 
 
 class StressServo:
@@ -292,157 +281,3 @@ class StressServo:
     def __repr__(self):
         return (f"StressServo(target_stress={self.target_stress!r}, gain_factor={self.gain_factor!r}, "
                 f"max_speed={self.max_speed!r}, tolerance={self.tolerance!r})")
-
-
-# ====================================================================================================
-# the chamber
-# ====================================================================================================
-def boundary_controllers(bc: str, sigma_v: Optional[float], sigma_h: Optional[float], *, plate_area=None,
-                         n_rings: int = 1, max_speed: Optional[float] = None, gain_factor: float = 0.5,
-                         tolerance: float = 0.01, approach_speed: Optional[float] = None,
-                         smoothing: float = 0.0, integral: float = 0.0) -> dict:
-    """Controllers of the chamber walls for boundary condition ``bc`` (REFERENCE.md sec. 2).
-
-    ========  =================  ===============
-    bc        top & bottom       lateral
-    ========  =================  ===============
-    BC1       stress sigma_v     stress sigma_h
-    BC2       zero strain        zero strain
-    BC3       stress sigma_v     zero strain
-    BC4       zero strain        stress sigma_h
-    ========  =================  ===============
-
-    sigma_v, sigma_h [Pa]: needed only where that side is stress controlled (None otherwise).
-    plate_area: [m^2] float or callable(wall) -> [m^2] of the plates (needed when they are servos).
-    Returns {"top": ..., "bottom": ..., "lateral": [n_rings controllers, one per ring]}. The ring
-    controllers carry no area: :func:`lateral_rings` gives each its ring's (clipped) area.
-    """
-    o = "boundary_controllers"
-    if bc not in BOUNDARY_CONDITIONS:
-        _fail(o, "bc", bc, f"one of {sorted(BOUNDARY_CONDITIONS)}")
-    if not (isinstance(n_rings, (int, np.integer)) and not isinstance(n_rings, bool) and n_rings >= 1):
-        _fail(o, "n_rings", n_rings, "an integer >= 1")
-    plates, lateral = BOUNDARY_CONDITIONS[bc]
-    kw = dict(gain_factor=gain_factor, max_speed=max_speed, tolerance=tolerance, approach_speed=approach_speed,
-              smoothing=smoothing, integral=integral)
-    if "stress" in (plates, lateral) and max_speed is None:
-        _fail(o, "max_speed", max_speed, f"{bc} has stress-controlled walls: give a wall speed cap > 0 [m/s]")
-    if plates == "stress":
-        if not (_finite_number(sigma_v) and sigma_v > 0):
-            _fail(o, "sigma_v", sigma_v, f"{bc} controls the plates' stress: a finite stress > 0 [Pa]")
-        if plate_area is None:
-            _fail(o, "plate_area", plate_area, f"{bc} controls the plates' stress: an area [m^2] or "
-                  "a callable(wall) -> area")
-        akw = {"area_fn": plate_area} if callable(plate_area) else {"area": plate_area}
-        top = StressServo(sigma_v, **akw, **kw)
-        bottom = StressServo(sigma_v, **akw, **kw)
-    else:
-        top, bottom = FixedWall(), FixedWall()
-    if lateral == "stress":
-        if not (_finite_number(sigma_h) and sigma_h > 0):
-            _fail(o, "sigma_h", sigma_h, f"{bc} controls the lateral stress: a finite stress > 0 [Pa]")
-        rings = [StressServo(sigma_h, **kw) for _ in range(int(n_rings))]
-    else:
-        rings = [FixedWall() for _ in range(int(n_rings))]
-    return {"top": top, "bottom": bottom, "lateral": rings}
-
-
-def _plate_z(wall: PlaneWall) -> float:
-    return float(wall.point[2])
-
-
-def ring_area_fn(z_lo: float, z_hi: float, plates: Optional[Sequence[PlaneWall]] = None):
-    """area_fn(ring) = 2 pi R h, h = length of [z_lo, z_hi) that lies between the plates (bottom, top)."""
-    def area(wall: CylinderWall) -> float:
-        lo, hi = z_lo, z_hi
-        if plates is not None:
-            lo = max(lo, _plate_z(plates[0]))
-            hi = min(hi, _plate_z(plates[1]))
-        return 2.0 * math.pi * wall.radius * max(0.0, hi - lo)
-    return area
-
-
-def lateral_rings(radius: float, z0: float, z1: float, n_rings: int, *, controllers=None,
-                  sigma_h: Optional[float] = None, center=(0.0, 0.0), plates: Optional[Sequence[PlaneWall]] = None,
-                  friction: Optional[float] = None, name: str = "ring", open_ends: bool = True,
-                  **servo_kwargs) -> list[CylinderWall]:
-    """The lateral wall of a chamber (axis z through ``center`` (x, y) [m]) as ``n_rings`` equal rings over
-    [z0, z1) [m], each with its own controller.
-
-    controllers: a list of n_rings controllers (e.g. ``boundary_controllers(...)["lateral"]``); else one
-    ``StressServo(sigma_h, **servo_kwargs)`` per ring when ``sigma_h`` is given, else a FixedWall per ring.
-    Ring k nominally spans [z_k, z_k+1); with ``open_ends`` (default) the lowest ring reaches down to -inf and
-    the highest up to +inf for contact, so that no grain escapes between a plate moving outwards and the end
-    of the lateral wall. The area of each ring is 2 pi R h with R its current radius and h its nominal span,
-    clipped to the plates (bottom, top) when ``plates`` is given; controllers without an area of their own
-    (StressServo / FixedWall with area and area_fn None) are bound to it.
-
-    Caveat (engine geometry): a ring touches the grains whose *centre* lies in its span, and rings have no
-    rim. Where neighbouring servo rings drift to different radii (a loose packing under BC1/BC4 can take an
-    hourglass shape), a grain whose centre crosses a ring boundary meets the step at once, with an overlap
-    of the whole radius difference (a stress spike of order 100 % on that ring). Dense packings keep the
-    rings within about a micrometre of each other (see tests/test_servo.py).
-    """
-    o = "lateral_rings"
-    if not (_finite_number(radius) and radius > 0):
-        _fail(o, "radius", radius, "must be a finite radius > 0 [m]")
-    if not (_finite_number(z0) and _finite_number(z1) and z0 < z1):
-        _fail(o, "z1", z1, f"must be finite and above z0 = {z0!r} [m]")
-    if not (isinstance(n_rings, (int, np.integer)) and not isinstance(n_rings, bool) and n_rings >= 1):
-        _fail(o, "n_rings", n_rings, "an integer >= 1")
-    if plates is not None and (len(plates) != 2 or not all(isinstance(p, PlaneWall) for p in plates)):
-        _fail(o, "plates", plates, "None or (bottom, top) PlaneWalls")
-    if controllers is not None:
-        controllers = list(controllers)
-        if len(controllers) != n_rings or not all(callable(c) for c in controllers):
-            _fail(o, "controllers", controllers, f"a list of {n_rings} controllers, one per ring")
-        if len({id(c) for c in controllers}) != n_rings:
-            _fail(o, "controllers", controllers, "each ring needs its own controller object")
-    elif sigma_h is not None:
-        controllers = [StressServo(sigma_h, **servo_kwargs) for _ in range(n_rings)]
-    else:
-        controllers = [FixedWall() for _ in range(n_rings)]
-    edges = np.linspace(float(z0), float(z1), int(n_rings) + 1)
-    cx, cy = (float(c) for c in center)
-    rings = []
-    for k in range(n_rings):
-        lo = -np.inf if (open_ends and k == 0) else float(edges[k])
-        hi = np.inf if (open_ends and k == n_rings - 1) else float(edges[k + 1])
-        c = controllers[k]
-        if isinstance(c, (StressServo, FixedWall)) and c.area_fn is None and getattr(c, "_area", c.area) is None:
-            c.area_fn = ring_area_fn(float(edges[k]), float(edges[k + 1]), plates)
-        rings.append(CylinderWall(name=f"{name}{k}", point=(cx, cy, 0.0), axis=(0.0, 0.0, 1.0),
-                                  radius=float(radius), span=(lo, hi), controller=c, friction=friction))
-    return rings
-
-
-def plate_area_fn(rings: Sequence[CylinderWall]):
-    """area_fn(plate) = pi R^2 with R the mean current radius of the lateral rings [m^2]."""
-    def area(wall) -> float:
-        r = sum(ring.radius for ring in rings) / len(rings)
-        return math.pi * r * r
-    return area
-
-
-def chamber_walls(bc: str, radius: float, z0: float, z1: float, n_rings: int, sigma_v: Optional[float],
-                  sigma_h: Optional[float], *, max_speed: Optional[float] = None, friction: Optional[float] = None,
-                  **servo_kwargs):
-    """(bottom, top, rings) of a cylindrical chamber over [z0, z1] [m] driven for ``bc``.
-
-    Plates: bottom at z0 (normal +z), top at z1 (normal -z), area pi R^2 following the rings' mean radius;
-    rings from :func:`lateral_rings` with their areas clipped to the plates.
-    """
-    rings: list[CylinderWall] = []
-    area = plate_area_fn(rings)              # filled below; evaluated only while stepping
-    ctl = boundary_controllers(bc, sigma_v, sigma_h, plate_area=area, n_rings=n_rings, max_speed=max_speed,
-                               **servo_kwargs)
-    for c in (ctl["bottom"], ctl["top"]):
-        if isinstance(c, FixedWall):
-            c.area_fn = area                 # a fixed plate still reports its stress
-    bottom = PlaneWall(name="bottom", point=(0.0, 0.0, z0), normal=(0.0, 0.0, 1.0), controller=ctl["bottom"],
-                       friction=friction)
-    top = PlaneWall(name="top", point=(0.0, 0.0, z1), normal=(0.0, 0.0, -1.0), controller=ctl["top"],
-                    friction=friction)
-    rings.extend(lateral_rings(radius, z0, z1, n_rings, controllers=ctl["lateral"], plates=(bottom, top),
-                               center=(0.0, 0.0), friction=friction))
-    return bottom, top, list(rings)
