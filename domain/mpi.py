@@ -30,7 +30,7 @@ from .rcb import build_rcb, check_thickness
 
 
 def _mpi():
-    from mpi4py import MPI
+    from mpi4py import MPI  # on first use: an optional dependency (the [mpi] extra), and MPI_Init is costly
     return MPI
 
 

@@ -11,6 +11,8 @@ import os
 
 import numpy as np
 
+from cone.measure import friction_ratio, moving_average
+
 from vcc.io.vtk import pyvista_module
 from vcc.units import FIELD_UNITS as UNITS
 
@@ -19,6 +21,7 @@ KPA = 1e3   # [Pa]
 
 
 def _figure(width: float, height: float, dpi: int = 110):
+    # matplotlib on first use: a heavy optional dependency (the [viz] extra)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -73,8 +76,6 @@ def plot_profile(path, depth, qc, fs=None, steady=None, correlation=None, title:
     a (low, high) band [Pa], or a dict label -> either, drawn as vertical lines / bands on the qc panel
     (line gid "correlation:<label>", x data in MPa).
     """
-    from cone.measure import friction_ratio, moving_average
-
     depth = _vector("depth", depth)
     qc = _vector("qc", qc, len(depth))
     fs = None if fs is None else _vector("fs", fs, len(depth))
@@ -186,6 +187,7 @@ def plot_specimen_slice(path, x, radius, values=None, slice_width: float | None 
     x: (N, 3) centres [m]; radius: (N,) [m]; slice_width: half-width of the slab [m] (default the largest
     radius); axis_point: (x0, y0) of the chamber axis [m].
     """
+    # matplotlib on first use: a heavy optional dependency (the [viz] extra)
     from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle
 

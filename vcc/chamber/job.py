@@ -576,13 +576,6 @@ class Job:
         """Grain-wall ContactModel: the grain law with contact.wall_friction, no rolling resistance."""
         return self.contact_model().frictionless().with_friction(self.contact.wall_friction)
 
-    def cone_contact_model(self, part: str = "tip"):
-        """Grain-cone ContactModel (direct kn, ks) with the tip or sleeve friction."""
-        from vcc.engine.contact import ContactModel, LinearSpring
-
-        mu = {"tip": self.cone.tip_friction, "sleeve": self.cone.sleeve_friction, "shaft": 0.0}[part]
-        return ContactModel(LinearSpring(kn=self.cone.kn, ks=self.cone.ks), mu)
-
     def run_settings(self, dt: float):
         """vcc.RunSettings with this job's rotation mode and local damping."""
         from vcc.engine.simulation import RunSettings

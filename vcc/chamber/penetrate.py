@@ -24,6 +24,7 @@ from cone import FULL_CIRCLE, Penetrometer, inertial_number, sector_factor, slee
 from vcc.engine.contact import ContactModel, LinearSpring
 from vcc.engine.walls import PlaneWall
 from vcc.engine.walls import penetrometer_walls as walls_of_penetrometer
+from vcc.lab.servo import FixedWall
 
 SERIES_UNITS = {
     "time": "s", "depth": "m", "tip_resistance": "Pa", "sleeve_friction": "Pa", "friction_ratio": "%",
@@ -112,8 +113,6 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = FULL_CIRC
         raise ValueError("penetrate: the simulation has no plane wall named 'top' to enter through")
     top = planes["top"]
     if hold_top and top.controller is not None:
-        from vcc.lab.servo import FixedWall
-
         old = top.controller
         area = getattr(old, "area_fn", None)
         top.controller = FixedWall(area_fn=area) if area is not None else FixedWall(area=getattr(old, "area", None))

@@ -12,10 +12,13 @@ import json
 import os
 import time
 
+from vcc.analysis.shape import assign_rolling_friction
 from vcc.chamber.consolidate import consolidate
 from vcc.chamber.job import Job
 from vcc.chamber.specimen import SpecimenSpec, generate
 from vcc.chamber.walls import FULL_CIRCLE, attach_to_walls
+from vcc.io.checkpoint import read_checkpoint, restart, write_checkpoint
+from vcc.io.signals import install_signal_checkpoint
 
 
 def specimen_spec(job: Job) -> SpecimenSpec:
@@ -31,17 +34,12 @@ def shape_assigner(job: Job):
         return None
     if sh.mu_r is not None:
         return lambda d, rng: (1.0, float(sh.mu_r))
-    from vcc.analysis.shape import assign_rolling_friction
-
     return lambda d, rng: assign_rolling_friction(len(d), sh.source, sh.law(), rng, sizes=d,
                                                   size_correlation=sh.size_correlation)
 
 
 def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool = True, progress=None):
     """Generate the job's specimen and consolidate it; returns (sim, specimen result, report)."""
-    from vcc.io.checkpoint import write_checkpoint
-    from vcc.io.signals import install_signal_checkpoint
-
     os.makedirs(out_dir, exist_ok=True)
     t0 = time.perf_counter()
     spec = specimen_spec(job)
@@ -83,8 +81,6 @@ def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float
     rebuilt from the file, the BC servos re-attached (their state restored from the file). A checkpoint
     taken during penetration also holds the penetrometer's walls: ``cone_contacts`` {wall name: ContactModel}
     gives their contact models (code, not stored)."""
-    from vcc.io.checkpoint import read_checkpoint, restart
-
     ck = read_checkpoint(path)
     walls = ck.make_walls(without_controllers=True)
     r_min = float(ck.particles["radius"].min())

@@ -20,8 +20,13 @@ import datetime as _dt
 import json
 import os
 
+import h5py
 import numpy as np
 
+from vcc import __version__
+from vcc.analysis.robertson import classify_arrays
+from vcc.chamber.job import dumps_job
+from vcc.chamber.penetrate import SERIES_UNITS
 from vcc.engine.state import SNAPSHOT, units
 
 FORMAT = "vcc-results"
@@ -32,7 +37,6 @@ PARTICLE_UNITS = units(SNAPSHOT)
 
 
 def _unit_of(name: str) -> str:
-    from vcc.chamber.penetrate import SERIES_UNITS
     if name in SERIES_UNITS:
         return SERIES_UNITS[name]
     if name.startswith("sigma"):
@@ -56,11 +60,6 @@ def write_results(path: str, job, *, consolidation: dict | None = None, penetrat
                   correlation: dict | None = None, fields: dict | None = None, snapshots: dict | None = None,
                   meta: dict | None = None) -> str:
     """Write the results file (rank 0 only; other ranks pass). Returns ``path``."""
-    import h5py
-
-    from vcc import __version__
-    from vcc.chamber.job import dumps_job
-
     tmp = path + ".tmp"
     with h5py.File(tmp, "w") as f:
         a = f.attrs
@@ -132,8 +131,6 @@ def write_results(path: str, job, *, consolidation: dict | None = None, penetrat
 
 def read_series(path: str) -> dict:
     """The penetration series of a results file: name -> array, plus 'steady' and 'job_toml' entries."""
-    import h5py
-
     try:
         f = h5py.File(path, "r")
     except OSError as exc:
@@ -156,8 +153,6 @@ def read_series(path: str) -> dict:
 def classify_results(path):
     """Classify the steady part of a vcc results file (HDF5). In the dry chamber qt = qc, u2 = 0 and the
     vertical stress at the cone is the consolidation stress sigma_v (total = effective)."""
-    from vcc.analysis.robertson import classify_arrays
-
     s = read_series(path)
     st = s["steady"]
     if "depth_from" not in st:

@@ -13,13 +13,26 @@ from __future__ import annotations
 import json
 import math
 import os
+import tempfile
 import time
 
+import h5py
 import numpy as np
 
+from cone import SteadyState, steady_state
+
+from vcc.analysis import plots, ticino
+from vcc.analysis.fields import axisymmetric_fields
+from vcc.analysis.robertson import plot_charts, write_csv
+from vcc.analysis.shape import plot_histograms
+from vcc.chamber.job import loads_job
 from vcc.chamber.penetrate import penetrate, penetrometer_from_job
 from vcc.chamber.prepare import run_consolidation
+from vcc.chamber.results import classify_results, read_series, write_results
 from vcc.engine.state import SNAPSHOT, fields_with
+from vcc.io import vtk
+from vcc.io.checkpoint import write_checkpoint
+from vcc.io.signals import install_signal_checkpoint
 
 
 def _grid(job):
@@ -39,8 +52,6 @@ def _snapshot(sim):
 
 
 def _fields(sim, r_edges, nz, sector, bottom, top):
-    from vcc.analysis.fields import axisymmetric_fields
-
     z_edges = np.linspace(float(bottom.point[2]), float(top.point[2]), nz + 1)
     out = axisymmetric_fields(sim, r_edges, z_edges, sector=sector)
     if out is not None:                  # rank 0
@@ -50,8 +61,6 @@ def _fields(sim, r_edges, nz, sector, bottom, top):
 
 def correlation_for(job, rep) -> dict:
     """Expected chamber qc of Ticino sand at the consolidated stresses and density (REFERENCE §3)."""
-    from vcc.analysis import ticino
-
     sv = rep.wall_stress.get("top", job.boundary.sigma_v)
     rings = [v for k, v in rep.wall_stress.items() if k.startswith("ring")]
     sh = float(np.mean(rings)) if rings else job.boundary.sigma_h
@@ -76,12 +85,6 @@ def correlation_for(job, rep) -> dict:
 def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool = True,
             pictures: bool = True) -> dict:
     """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0)."""
-    from cone import steady_state
-
-    from vcc.io.checkpoint import write_checkpoint
-    from vcc.io.signals import install_signal_checkpoint
-    from vcc.chamber.results import write_results
-
     t0 = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
     sim, res, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress)
@@ -154,11 +157,6 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
 
 def load_results(path: str) -> dict:
     """Everything make_pictures needs from a results file: job, series, steady, correlation, fields, particles."""
-    import h5py
-
-    from vcc.chamber.job import loads_job
-    from vcc.chamber.results import read_series
-
     s = read_series(path)
     out = {"job": loads_job(s.pop("job_toml")), "steady": s.pop("steady"), "consolidation": s.pop("consolidation"),
            "series": s}
@@ -178,11 +176,6 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     """PNG and VTK files from a results file (rank 0): the qc/fs profile with the Ticino correlation, the
     stress maps around the cone, the specimen by zone and by rolling friction, the rotations after
     penetration, the Robertson charts; VTK particles, fields and the cone. Returns the paths written."""
-    from cone import SteadyState
-
-    from vcc.analysis import plots
-    from vcc.io import vtk
-
     r = load_results(results_path)
     job = r["job"]
     out_dir = out_dir or os.path.dirname(results_path) or "."
@@ -230,8 +223,6 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
                                     title=f"{name}: rolling friction mu_r")
             out.append(p)
             if np.any(cons["mu_r"] > 0):
-                from vcc.analysis.shape import plot_histograms
-
                 p = os.path.join(out_dir, f"{name}_shape_histograms.png")
                 plot_histograms(cons["psi"], cons["mu_r"], p, title=f"{name}: sphericity and rolling friction "
                                 f"of the {len(cons['psi'])} grains")
@@ -244,9 +235,6 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     vtk.write_cone_vtk(p, pen, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), shaft_length=job.chamber.height)
     out.append(p)
     if steady is not None:
-        from vcc.analysis.robertson import plot_charts, write_csv
-        from vcc.chamber.results import classify_results
-
         try:
             res = classify_results(results_path)
         except ValueError as exc:       # e.g. no sleeve in the sand yet: say so, keep the other pictures
@@ -262,10 +250,6 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
 def simulate_cpt(job, out_dir: str | None = None, domain=None):
     """A virtual CPT for vcc.diagnose: run ``job`` (no pictures, quiet) and return (depth [m], qc [Pa],
     fs [Pa]) of the penetration. Files go to ``out_dir`` (default: a temporary folder, removed after)."""
-    import tempfile
-
-    from vcc.chamber.results import read_series
-
     tmp = None
     if out_dir is None:
         tmp = tempfile.TemporaryDirectory(prefix="vcc_cpt_")

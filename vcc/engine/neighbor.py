@@ -150,18 +150,6 @@ def transfer_history(old_keys, old_ht, old_hr, new_keys, new_ht, new_hr):
 
 
 @njit(cache=True, error_model="numpy")
-def max_displacement_sq(x, x0, n):
-    """Largest squared displacement [m^2] of the first n particles since the last build."""
-    m = 0.0
-    for i in range(n):
-        dx = x[i, 0] - x0[i, 0]
-        dy = x[i, 1] - x0[i, 1]
-        dz = x[i, 2] - x0[i, 2]
-        m = max(m, dx * dx + dy * dy + dz * dz)
-    return m
-
-
-@njit(cache=True, error_model="numpy")
 def spatial_order(x, n, cell):
     """Permutation sorting the first n particles by cell (z, y, x) of size ``cell`` [m], for memory locality."""
     lo = np.full(3, np.inf)

@@ -20,7 +20,7 @@ from vcc.units import FIELD_UNITS as UNITS
 
 def pyvista_module():
     """pyvista, imported on first use (a heavy optional dependency, the [viz] extra)."""
-    import pyvista
+    import pyvista  # here, not at the top: a heavy optional dependency
 
     return pyvista
 
