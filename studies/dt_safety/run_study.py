@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import csv
 import dataclasses
-import math
 import os
 import sys
 import time
@@ -57,7 +56,7 @@ def main(argv=None):
     report = json.load(open(os.path.join(args.out, f"{job.name}_consolidation.json")))
     porosity = report["consolidation"]["porosity"]
     pen = penetrometer_from_job(job)
-    sector = math.degrees(job.chamber.sector)
+    sector = job.chamber.sector            # [rad]
     new = not os.path.exists(args.csv)
     for safety in args.safety:
         ts = job_time_step(dataclasses.replace(job, run=dataclasses.replace(job.run, dt_safety=safety)))

@@ -11,6 +11,8 @@ import os
 
 import numpy as np
 
+from cone.measure import friction_ratio, moving_average
+
 from vcc.io.vtk import pyvista_module
 from vcc.units import FIELD_UNITS as UNITS
 
@@ -19,6 +21,7 @@ KPA = 1e3   # [Pa]
 
 
 def _figure(width: float, height: float, dpi: int = 110):
+    # matplotlib on first use: a heavy optional dependency (the [viz] extra)
     from matplotlib.backends.backend_agg import FigureCanvasAgg
     from matplotlib.figure import Figure
 
@@ -73,8 +76,6 @@ def plot_profile(path, depth, qc, fs=None, steady=None, correlation=None, title:
     a (low, high) band [Pa], or a dict label -> either, drawn as vertical lines / bands on the qc panel
     (line gid "correlation:<label>", x data in MPa).
     """
-    from cone.measure import friction_ratio, moving_average
-
     depth = _vector("depth", depth)
     qc = _vector("qc", qc, len(depth))
     fs = None if fs is None else _vector("fs", fs, len(depth))
@@ -135,21 +136,14 @@ def plot_profile(path, depth, qc, fs=None, steady=None, correlation=None, title:
     return fig
 
 
-def cone_outline(tip_z: float, diameter: float, z_top: float, tip_angle_deg: float = 60.0):
-    """(r, z) polyline [m] of the penetrometer's meridian section: apex at (0, tip_z), pointing down, the
-    conical tip up to its base radius, then the shaft up to z_top."""
-    rc = 0.5 * diameter
-    h = rc / math.tan(math.radians(0.5 * tip_angle_deg))
-    return np.array([0.0, rc, rc, 0.0]), np.array([tip_z, tip_z + h, max(z_top, tip_z + h), max(z_top, tip_z + h)])
-
-
 def plot_stress_maps(path, r_edges, z_edges, fields: dict, cone=None, extra=(), title: str | None = None,
                      cmap: str = "viridis"):
     """Maps in the (r, z) plane of sigma_zz and sigma_rr [kPa] (compression positive) and of the ``extra``
     fields named (e.g. "porosity", "coordination", "sigma_tt"), with the cone outline.
 
     r_edges, z_edges: cell edges [m]; fields: (n_r, n_z) arrays as vcc.analysis.fields.axisymmetric_fields returns;
-    cone: (tip_z [m], diameter [m]) of the penetrometer (apex down), or None.
+    cone: (apex_z [m], cone.Penetrometer) of the penetrometer (apex down; its outline from
+    Penetrometer.outline), or None.
     """
     r_edges = _vector("r_edges", r_edges)
     z_edges = _vector("z_edges", z_edges)
@@ -169,8 +163,8 @@ def plot_stress_maps(path, r_edges, z_edges, fields: dict, cone=None, extra=(), 
         mesh = ax.pcolormesh(r_edges, z_edges, np.ma.masked_invalid(data).T, cmap=cmap, shading="flat")
         fig.colorbar(mesh, ax=ax, label=f"{name} [{shown}]", shrink=0.85)
         if cone is not None:
-            tip_z, diameter = cone
-            rr, zz = cone_outline(float(tip_z), float(diameter), float(z_edges[-1]))
+            apex_z, pen = cone
+            rr, zz = pen.outline(float(apex_z), float(z_edges[-1]))
             ax.fill(rr, zz, color="0.5", ec="k", lw=1.0, gid="cone")
         ax.set_xlabel("r [m]")
         ax.set_aspect("equal")
@@ -193,6 +187,7 @@ def plot_specimen_slice(path, x, radius, values=None, slice_width: float | None 
     x: (N, 3) centres [m]; radius: (N,) [m]; slice_width: half-width of the slab [m] (default the largest
     radius); axis_point: (x0, y0) of the chamber axis [m].
     """
+    # matplotlib on first use: a heavy optional dependency (the [viz] extra)
     from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle
 

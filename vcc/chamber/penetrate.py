@@ -6,7 +6,7 @@ constant speed. The top plate gets an opening that is always exactly the penetro
 the plate, so no grain can leave between them. The chamber servos keep acting (BC1-BC4).
 
 Measured every step and averaged over each output interval: the axial force on the tip and on the
-sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_e), x 360/sector, with L_e the sleeve's
+sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_e), x 2 pi/sector [rad], with L_e the sleeve's
 length below the top plate, at most its length; NaN until half a diameter of it is in), the number of grains
 touching the tip, the wall stresses and the kinetic energy. Depth is the apex's travel below the top
 surface at the start of the stage.
@@ -19,9 +19,12 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from cone import Penetrometer, inertial_number, sector_factor, sleeve_friction, tip_resistance
+from cone import FULL_CIRCLE, Penetrometer, inertial_number, sector_factor, sleeve_friction, tip_resistance
 
-from vcc.engine.walls import ConeTipWall, PlaneWall, ShaftWall
+from vcc.engine.contact import ContactModel, LinearSpring
+from vcc.engine.walls import PlaneWall
+from vcc.engine.walls import penetrometer_walls as walls_of_penetrometer
+from vcc.lab.servo import FixedWall
 
 SERIES_UNITS = {
     "time": "s", "depth": "m", "tip_resistance": "Pa", "sleeve_friction": "Pa", "friction_ratio": "%",
@@ -43,8 +46,6 @@ def penetrometer_contact(pen: Penetrometer, grain_model):
     """The tip's contact model: linear kn, ks of the penetrometer with the grains' damping and rolling
     resistance (the sleeve and shaft differ only in friction). Its springs enter the run's time step from
     the start (vcc.chamber.estimate.time_step): the cone is the stiffest contact of the shipped jobs."""
-    from vcc.engine.contact import ContactModel, LinearSpring
-
     return ContactModel(LinearSpring(kn=pen.kn, ks=pen.ks), pen.tip_friction, grain_model.damping,
                         grain_model.rolling)
 
@@ -53,20 +54,10 @@ def penetrometer_walls(pen: Penetrometer, apex, grain_model, axis=(0.0, 0.0, 1.0
     """[tip, sleeve, shaft] walls of ``pen`` with its apex at ``apex`` [m], moving at -velocity along ``axis``
     (the axis points from the apex into the body). Contacts: linear kn, ks of the penetrometer with the
     grains' viscous damping and rolling resistance (the same kernel as particle pairs)."""
-    from vcc.engine.contact import ContactModel, LinearSpring
-
     axis = np.asarray(axis, float) / np.linalg.norm(axis)
     base = penetrometer_contact(pen, grain_model)
-    vel = tuple(-pen.velocity * axis)
-    sp = pen.spans()
-    walls = [ConeTipWall(name="cone_tip", point=tuple(apex), axis=tuple(axis), half_angle=pen.half_angle,
-                         radius=pen.radius, velocity=vel, contact=base)]
-    if pen.sleeve_length > 0:
-        walls.append(ShaftWall(name="cone_sleeve", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
-                               span=sp["sleeve"], velocity=vel, contact=base.with_friction(pen.sleeve_friction)))
-    walls.append(ShaftWall(name="cone_shaft", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
-                           span=sp["shaft"], velocity=vel, contact=base.with_friction(pen.shaft_friction)))
-    return walls
+    return walls_of_penetrometer(pen, apex, -pen.velocity * axis, base, base.with_friction(pen.sleeve_friction),
+                                 base.with_friction(pen.shaft_friction), axis=axis)
 
 
 @dataclass
@@ -80,7 +71,7 @@ class PenetrationResult:
     seconds: float = 0.0
     interrupted: bool = False
     inertial_number: float = float("nan")
-    sector: float = 360.0
+    sector: float = FULL_CIRCLE        # modelled sector [rad]
 
 
 class _Accumulator:
@@ -107,7 +98,7 @@ class _Accumulator:
         return {k: v / max(self.n, 1) for k, v in self.sums.items()}
 
 
-def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, output_every: int = 200,
+def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = FULL_CIRCLE, output_every: int = 200,
               field_depths=(), fields_fn=None, progress=None, stop=None, d50_near: float | None = None,
               mean_stress: float | None = None, density: float | None = None,
               hold_top: bool = True, checkpoints=None, stage_record: dict | None = None,
@@ -136,8 +127,6 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
     top = planes["top"]
     if resume is None:
         if hold_top and top.controller is not None:
-            from vcc.lab.servo import FixedWall
-
             old = top.controller
             area = getattr(old, "area_fn", None)
             top.controller = FixedWall(area_fn=area) if area is not None else FixedWall(area=getattr(old, "area", None))

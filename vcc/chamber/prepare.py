@@ -9,27 +9,34 @@ checkpoint before stopping.
 from __future__ import annotations
 
 import json
-import math
 import os
 import time
 
-import numpy as np
+import math
 
+from scaling import MultiScaleZones, porosity_by_zone
+
+from vcc.analysis.shape import assign_rolling_friction
+from vcc.chamber.checkpoints import JobCheckpoints
+from vcc.chamber.consolidate import ConsolidationReport, consolidate, consolidation_stage_text, switch_boundary
 from vcc.chamber.job import Job
-from vcc.chamber.consolidate import consolidate, consolidation_stage_text, switch_boundary
-from vcc.chamber.specimen import SpecimenSpec, generate
+from vcc.chamber.penetrate import penetrometer_contact, penetrometer_from_job
+from vcc.chamber.specimen import SpecimenSpec, generate, generation_contact, specimen_radii
+from vcc.chamber.walls import FULL_CIRCLE, attach_to_walls
+from vcc.io.checkpoint import read_checkpoint, restart, write_checkpoint
+from vcc.engine.timestep import stable_time_step
+from vcc.io.signals import install_signal_checkpoint
+from vcc.lab.servo import FixedWall
 
 
 def specimen_spec(job: Job) -> SpecimenSpec:
     return SpecimenSpec(chamber_radius=0.5 * job.chamber.diameter, height=job.chamber.height,
                         zones=job.multiscale_zones(), gsd=job.sand.distribution, porosity=job.sand.target_porosity,
-                        density=job.sand.density, sector=round(math.degrees(job.chamber.sector)), seed=job.run.seed)
+                        density=job.sand.density, sector=job.chamber.sector, seed=job.run.seed)
 
 
 def time_step_contacts(job: Job) -> dict:
     """Every contact model of the job's run, by label: grains, chamber walls, the penetrometer."""
-    from vcc.chamber.penetrate import penetrometer_contact, penetrometer_from_job
-
     grain = job.contact_model()
     return {"grain contact": grain, "wall contact": job.wall_contact_model(),
             "grain-cone contact": penetrometer_contact(penetrometer_from_job(job), grain)}
@@ -39,9 +46,6 @@ def job_time_step(job: Job, radii=None):
     """The job's time step (vcc.engine.timestep.TimeStep): dt_safety x the critical step of its stiffest
     contact on its smallest grain, from the radii the specimen will have (drawn as generate() draws them).
     `vcc check` prints it and the run integrates with it."""
-    from vcc.chamber.specimen import specimen_radii
-    from vcc.engine.timestep import stable_time_step
-
     if radii is None:
         radii = specimen_radii(specimen_spec(job))
     return stable_time_step(job.run.dt_safety, time_step_contacts(job), radii, job.sand.density,
@@ -55,8 +59,6 @@ def shape_assigner(job: Job):
         return None
     if sh.mu_r is not None:
         return lambda d, rng: (1.0, float(sh.mu_r))
-    from vcc.analysis.shape import assign_rolling_friction
-
     return lambda d, rng: assign_rolling_friction(len(d), sh.source, sh.law(), rng, sizes=d,
                                                   size_correlation=sh.size_correlation)
 
@@ -71,8 +73,6 @@ def zone_porosity(sim, spec: SpecimenSpec, emin: float, emax: float) -> dict:
     """Porosity and Dr per zone and in the shells either side of each zone interface, measured from the
     particles (exact sphere-volume parts; scaling.porosity_by_zone) between the plates and inside the lateral
     wall where it is now (the outer zone ends there)."""
-    from scaling import MultiScaleZones, porosity_by_zone
-
     planes = {w.name: w for w in sim.walls}
     rings = [w for w in sim.walls if w.name.startswith("ring")]
     r_wall = sum(w.radius for w in rings) / len(rings)
@@ -102,9 +102,6 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     checkpoints: a vcc.chamber.checkpoints.JobCheckpoints (default: the job's ``run.checkpoint_every`` in
     ``out_dir``); resume: (path, Checkpoint) of a checkpoint taken in this stage, to continue from it.
     """
-    from vcc.chamber.checkpoints import JobCheckpoints
-    from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
-
     os.makedirs(out_dir, exist_ok=True)
     t0 = time.perf_counter()
     spec = specimen_spec(job)
@@ -115,9 +112,6 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     if stage in (None, "generate"):
         gen_resume = None
         if stage == "generate":
-            from vcc.chamber.specimen import generation_contact
-            from vcc.io.checkpoint import restart
-
             record = resume[1].stage["state"]
             model = generation_contact(job.contact_model(), job.consolidation.generation_friction, record["phase"])
             gen_resume = (restart(resume[0], model, wall_contact=job.wall_contact_model(), domain=domain,
@@ -154,7 +148,7 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
         st = sim.state
         weight = job.run.gravity * sim.domain.sum_exact(st.mass[: st.n_local]) / job.run.density_scale
         radii = [w.radius for w in sim.walls if w.name.startswith("ring")]
-        surcharge = weight / (math.pi * (sum(radii) / len(radii)) ** 2 * spec.sector / 360.0)
+        surcharge = weight / (math.pi * (sum(radii) / len(radii)) ** 2 * spec.sector / (2.0 * math.pi))
 
     last = {"state": state}
 
@@ -202,25 +196,18 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
 
 def report_from_dict(d: dict):
     """A ConsolidationReport from the "consolidation" entry of <name>_consolidation.json (a resumed run)."""
-    from vcc.chamber.consolidate import ConsolidationReport
-
     return ConsolidationReport(d["bc"], int(d["steps"]), bool(d["converged"]), dict(d["wall_stress_Pa"]),
                                dict(d["target_Pa"]), float(d["porosity"]), float(d["void_ratio"]),
                                float(d["relative_density"]), float(d["coordination"]), float(d["unbalanced_ratio"]),
                                0.0)
 
 
-def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float = 360.0, wall_contact=None,
+def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float = FULL_CIRCLE, wall_contact=None,
                     cone_contacts=None, domain=None, tolerance: float = 0.01, verbose: bool = False):
     """A chamber simulation continuing bit for bit from checkpoint ``path`` (any rank count): the walls are
     rebuilt from the file, the BC servos re-attached (their state restored from the file). A checkpoint
     taken during penetration also holds the penetrometer's walls: ``cone_contacts`` {wall name: ContactModel}
     gives their contact models (code, not stored)."""
-    from vcc.io.checkpoint import read_checkpoint, restart
-    from vcc.chamber.consolidate import attach_to_walls
-
-    from vcc.lab.servo import FixedWall
-
     ck = read_checkpoint(path)
     walls = ck.make_walls(without_controllers=True)
     r_min = float(ck.particles["radius"].min())

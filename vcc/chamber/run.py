@@ -13,12 +13,27 @@ from __future__ import annotations
 import json
 import math
 import os
+import tempfile
 import time
 
+import h5py
 import numpy as np
 
-from vcc.chamber.prepare import run_consolidation
+from cone import SteadyState, steady_state
+
+from vcc.analysis import plots, ticino
+from vcc.analysis.fields import axisymmetric_fields
+from vcc.analysis.robertson import plot_charts, write_csv
+from vcc.analysis.shape import plot_histograms
+from vcc.chamber.job import loads_job
+from vcc.chamber.checkpoints import JobCheckpoints, newest_checkpoint
 from vcc.chamber.penetrate import penetrate, penetrometer_from_job, penetrometer_walls
+from vcc.chamber.prepare import report_from_dict, restart_chamber, run_consolidation
+from vcc.chamber.results import classify_results, read_series, write_results
+from vcc.engine.state import SNAPSHOT, fields_with
+from vcc.io import vtk
+from vcc.io.checkpoint import write_checkpoint
+from vcc.io.signals import install_signal_checkpoint
 
 
 def _grid(job):
@@ -33,14 +48,11 @@ def _grid(job):
 
 
 def _snapshot(sim):
-    names = ("gid", "x", "radius", "zone", "psi", "mu_r", "rotation", "v")
-    out = {k: sim.ordered(k) for k in names}
+    out = {k: sim.ordered(k) for k in fields_with(SNAPSHOT)}
     return out if out["gid"] is not None else None
 
 
 def _fields(sim, r_edges, nz, sector, bottom, top):
-    from vcc.analysis.fields import axisymmetric_fields
-
     z_edges = np.linspace(float(bottom.point[2]), float(top.point[2]), nz + 1)
     out = axisymmetric_fields(sim, r_edges, z_edges, sector=sector)
     if out is not None:                  # rank 0
@@ -71,8 +83,6 @@ def _load_partial(sim, path):
 
 def correlation_for(job, rep) -> dict:
     """Expected chamber qc of Ticino sand at the consolidated stresses and density (REFERENCE §3)."""
-    from vcc.analysis import ticino
-
     sv = rep.wall_stress.get("top", job.boundary.sigma_v)
     rings = [v for k, v in rep.wall_stress.items() if k.startswith("ring")]
     sh = float(np.mean(rings)) if rings else job.boundary.sigma_h
@@ -101,13 +111,6 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
     Checkpoints every ``run.checkpoint_every`` steps in every stage (vcc.chamber.checkpoints). ``resume``:
     continue from the newest valid one in ``out_dir`` (on any rank count; the same bits as the
     uninterrupted run); with none there, start from the beginning."""
-    from cone import steady_state
-
-    from vcc.chamber.checkpoints import JobCheckpoints, newest_checkpoint
-    from vcc.chamber.prepare import report_from_dict, restart_chamber
-    from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
-    from vcc.chamber.results import write_results
-
     t0 = time.perf_counter()
     os.makedirs(out_dir, exist_ok=True)
     checkpoints = JobCheckpoints(out_dir, job.name, job.run.checkpoint_every)
@@ -117,7 +120,7 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
         print(f"vcc run: resuming from {ck_path} (stage {stage}, step {ck.step})" if ck is not None else
               f"vcc run: no valid checkpoint of {job.name} in {out_dir}: starting from the beginning")
     pen = penetrometer_from_job(job)
-    sector = math.degrees(job.chamber.sector)
+    sector = job.chamber.sector
     partial = os.path.join(out_dir, f"{job.name}_partial_{{}}.npz")
     if stage == "penetrate":
         bd = job.boundary
@@ -212,18 +215,14 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
 
 def load_results(path: str) -> dict:
     """Everything make_pictures needs from a results file: job, series, steady, correlation, fields, particles."""
-    import h5py
-
-    from vcc.chamber.job import loads_job
-    from vcc.chamber.results import read_series
-
     s = read_series(path)
     out = {"job": loads_job(s.pop("job_toml")), "steady": s.pop("steady"), "consolidation": s.pop("consolidation"),
            "series": s}
     with h5py.File(path, "r") as f:
         pen = f["penetration"]
         out["correlation"] = dict(pen["correlation"].attrs) if "correlation" in pen else {}
-        out["sector"] = float(pen.attrs["sector_deg"])
+        # [rad]; results written before the sector was stored in radians hold sector_deg
+        out["sector"] = float(pen.attrs["sector"]) if "sector" in pen.attrs else math.radians(pen.attrs["sector_deg"])
         out["fields"] = {label: {k: v[()] for k, v in g.items()} for label, g in f["fields"].items()} \
             if "fields" in f else {}
         out["particles"] = {label: {k: v[()] for k, v in g.items()} for label, g in f["particles"].items()} \
@@ -235,11 +234,6 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     """PNG and VTK files from a results file (rank 0): the qc/fs profile with the Ticino correlation, the
     stress maps around the cone, the specimen by zone and by rolling friction, the rotations after
     penetration, the Robertson charts; VTK particles, fields and the cone. Returns the paths written."""
-    from cone import SteadyState
-
-    from vcc.analysis import plots
-    from vcc.io import vtk
-
     r = load_results(results_path)
     job = r["job"]
     out_dir = out_dir or os.path.dirname(results_path) or "."
@@ -263,7 +257,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     end = r["fields"].get("end")
     if end is not None:
         p = os.path.join(out_dir, f"{name}_stress_maps.png")
-        plots.plot_stress_maps(p, end["r_edges"], end["z_edges"], end, cone=(apex_z, pen.diameter))
+        plots.plot_stress_maps(p, end["r_edges"], end["z_edges"], end, cone=(apex_z, pen))
         out.append(p)
         p = os.path.join(out_dir, f"{name}_fields.vts")
         cells = {k: v for k, v in end.items() if np.shape(v) == np.shape(end["sigma_zz"])}
@@ -287,8 +281,6 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
                                     title=f"{name}: rolling friction mu_r")
             out.append(p)
             if np.any(cons["mu_r"] > 0):
-                from vcc.analysis.shape import plot_histograms
-
                 p = os.path.join(out_dir, f"{name}_shape_histograms.png")
                 plot_histograms(cons["psi"], cons["mu_r"], p, title=f"{name}: sphericity and rolling friction "
                                 f"of the {len(cons['psi'])} grains")
@@ -298,13 +290,9 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
                                   title=f"{name}: particle rotation after penetration [rad]")
         out.append(p)
     p = os.path.join(out_dir, f"{name}_cone.vtp")
-    vtk.write_cone_vtk(p, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), tip_angle_deg=math.degrees(pen.apex_angle),
-                       diameter=pen.diameter, shaft_length=job.chamber.height)
+    vtk.write_cone_vtk(p, pen, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), shaft_length=job.chamber.height)
     out.append(p)
     if steady is not None:
-        from vcc.analysis.robertson import plot_charts, write_csv
-        from vcc.chamber.results import classify_results
-
         try:
             res = classify_results(results_path)
         except ValueError as exc:       # e.g. no sleeve in the sand yet: say so, keep the other pictures
@@ -320,10 +308,6 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
 def simulate_cpt(job, out_dir: str | None = None, domain=None):
     """A virtual CPT for vcc.diagnose: run ``job`` (no pictures, quiet) and return (depth [m], qc [Pa],
     fs [Pa]) of the penetration. Files go to ``out_dir`` (default: a temporary folder, removed after)."""
-    import tempfile
-
-    from vcc.chamber.results import read_series
-
     tmp = None
     if out_dir is None:
         tmp = tempfile.TemporaryDirectory(prefix="vcc_cpt_")

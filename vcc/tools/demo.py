@@ -90,7 +90,7 @@ def main(particles: int = 2000, out: str = "out", seed: int = 1, verbose: bool =
                      box=box, domain=_domain_for(box), verbose=verbose,
                      failure_path=os.path.join(out, "demo_failure.h5"))
     talk = verbose and sim.domain.rank == 0
-    weight = float(mass.sum()) * G                           # [N]
+    weight = float((4.0 / 3.0 * math.pi * r**3 * DENSITY).sum()) * G      # [N]
     d_mean = 2.0 * float(r.mean())
     # pour until the top of the cloud has fallen to the floor (free fall, with a margin)
     pour_steps = int(math.ceil(1.4 * math.sqrt(2.0 * height / G) / sim.dt))
