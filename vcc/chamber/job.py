@@ -435,6 +435,18 @@ class Feasibility:
     warnings: tuple[str, ...]
 
 
+_SAFE_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9._-]{0,127}")
+
+
+def check_file_name(name, key: str = "name") -> str:
+    """A job name becomes file names (<out>/<name>_results.h5): letters, digits, '.', '_', '-', starting with a
+    letter or digit, at most 128 characters -- no '/', no '..', nothing that writes outside --out."""
+    if not (isinstance(name, str) and _SAFE_NAME.fullmatch(name) and ".." not in name):
+        raise _bad(key, name, "a safe file name: letters, digits, '.', '_' and '-', starting with a letter or "
+                   "digit, at most 128 characters, no '/' or '..' (it names the output files)")
+    return name
+
+
 @dataclass(frozen=True)
 class Job:
     """A calibration-chamber CPT job. Built from sections (SI floats); checks them against each other."""
@@ -459,6 +471,7 @@ class Job:
         for k in ("name", "description"):
             if not isinstance(getattr(self, k), str):
                 raise _bad(k, getattr(self, k), "expected a string")
+        check_file_name(self.name)
         self._resolve_zones()
         object.__setattr__(self, "report", self._feasibility())
 

@@ -13,10 +13,15 @@ Layout (every dataset has a ``unit`` attribute; SI):
     /penetration/correlation           the Ticino chamber correlation at the job's stress and density
     /fields/<label>/<name> (r, z) fields with r_edges, z_edges [m]
     /particles/<label>/<name>          particle snapshots (x, radius, zone, psi, mu_r, rotation, v)
+
+Integrity: ``interrupted`` = 1 on the root (and on /penetration) when the penetration stopped early (a signal),
+with ``checkpoint`` naming the file to continue from; ``sha256`` on the root is the digest of every dataset
+and every attribute (results_digest), checked by read_series: a flipped qc is refused, not classified.
 """
 from __future__ import annotations
 
 import datetime as _dt
+import hashlib
 import json
 import os
 
@@ -48,6 +53,41 @@ def _attr(v):
     if isinstance(v, (dict, list, tuple)):
         return json.dumps(v, default=float)
     return v
+
+
+_UNHASHED = ("sha256", "complete")
+
+
+def _attr_bytes(v) -> bytes:
+    if isinstance(v, (bytes, str)):
+        return b"s:" + (v if isinstance(v, bytes) else v.encode())
+    a = np.asarray(v)
+    return f"{a.dtype.str}:{a.shape}:".encode() + a.tobytes()
+
+
+def results_digest(f) -> str:
+    """SHA-256 of an open results file: every group's and dataset's attributes and every dataset's bytes, in
+    name order (the root's sha256 and complete left out)."""
+    h = hashlib.sha256()
+    items = [("/", f)]
+    f.visititems(lambda name, obj: items.append((name, obj)))
+    for name, obj in sorted(items, key=lambda t: t[0]):
+        h.update(f"[{name}]".encode())
+        for key in sorted(obj.attrs):
+            if name == "/" and key in _UNHASHED:
+                continue
+            h.update(key.encode() + b"=" + _attr_bytes(obj.attrs[key]) + b";")
+        if hasattr(obj, "dtype"):
+            h.update(_attr_bytes(obj[()]))
+    return h.hexdigest()
+
+
+def is_interrupted(path: str) -> bool:
+    """Whether a results file holds an interrupted penetration (see read_series)."""
+    import h5py
+
+    with h5py.File(path, "r") as f:
+        return bool(int(f.attrs.get("interrupted", 0))) or bool(f.get("penetration", f).attrs.get("interrupted", 0))
 
 
 def write_results(path: str, job, *, consolidation: dict | None = None, penetration=None, steady: dict | None = None,
@@ -122,13 +162,18 @@ def write_results(path: str, job, *, consolidation: dict | None = None, penetrat
                 for name, arr in snap.items():
                     d = sub.create_dataset(name, data=np.asarray(arr), compression="gzip", compression_opts=4)
                     d.attrs["unit"] = PARTICLE_UNITS.get(name, _unit_of(name))
+        a["sha256"] = results_digest(f)
+        f.flush()
         a["complete"] = 1
     os.replace(tmp, path)
     return path
 
 
-def read_series(path: str) -> dict:
-    """The penetration series of a results file: name -> array, plus 'steady' and 'job_toml' entries."""
+def read_series(path: str, allow_interrupted: bool = False) -> dict:
+    """The penetration series of a results file: name -> array, plus 'steady', 'job_toml' and 'interrupted'
+    entries. Refused (ValueError naming the file): not a results file, incomplete, failing its SHA-256, or an
+    interrupted penetration unless ``allow_interrupted`` (pictures of a partial run may be drawn; a chart or a
+    diagnosis of one would read as the whole test)."""
     import h5py
 
     try:
@@ -140,22 +185,31 @@ def read_series(path: str) -> dict:
             raise ValueError(f"{path} is not a vcc results file (format attribute {f.attrs.get('format')!r})")
         if int(f.attrs.get("complete", 0)) != 1:
             raise ValueError(f"{path} is incomplete (the write was interrupted)")
+        if "sha256" in f.attrs and str(f.attrs["sha256"]) != results_digest(f):
+            raise ValueError(f"{path} is corrupt: its content does not match the stored SHA-256")
         if "penetration" not in f:
             raise ValueError(f"{path} holds no penetration stage")
+        interrupted = bool(int(f.attrs.get("interrupted", 0))) or bool(f["penetration"].attrs.get("interrupted", 0))
+        if interrupted and not allow_interrupted:
+            depth = f["penetration/series/depth"][()]
+            raise ValueError(f"{path} holds an INTERRUPTED penetration (stopped at depth "
+                             f"{depth[-1] if len(depth) else 0.0:.4f} m; checkpoint "
+                             f"{f.attrs.get('checkpoint', '?')}): refused; finish the run first")
         out = {k: v[()] for k, v in f["penetration/series"].items()}
         out["steady"] = dict(f["penetration/steady"].attrs) if "steady" in f["penetration"] else {}
         out["job_toml"] = f.attrs["job_toml"]
+        out["interrupted"] = interrupted
         cons = f.get("consolidation")
         out["consolidation"] = dict(cons.attrs) if cons is not None else {}
     return out
 
 
-def classify_results(path):
+def classify_results(path, allow_interrupted: bool = False):
     """Classify the steady part of a vcc results file (HDF5). In the dry chamber qt = qc, u2 = 0 and the
     vertical stress at the cone is the consolidation stress sigma_v (total = effective)."""
     from vcc.analysis.robertson import classify_arrays
 
-    s = read_series(path)
+    s = read_series(path, allow_interrupted=allow_interrupted)
     st = s["steady"]
     if "depth_from" not in st:
         raise ValueError(f"{path}: the penetration has no steady state to classify ({st.get('error', 'none')})")

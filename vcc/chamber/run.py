@@ -17,6 +17,7 @@ import time
 
 import numpy as np
 
+from vcc.chamber.preflight import domain_of, preflight, write_json
 from vcc.chamber.prepare import run_consolidation
 from vcc.chamber.penetrate import penetrate, penetrometer_from_job
 
@@ -74,20 +75,37 @@ def correlation_for(job, rep) -> dict:
 
 
 def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool = True,
-            pictures: bool = True) -> dict:
-    """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0)."""
+            pictures: bool = True, lock: bool = True) -> dict:
+    """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0).
+
+    Before any step: preflight (one job on all ranks, the folder writable with room, the run lock). After the
+    penetration the results are written first, then the final checkpoint, the pictures and the summary; a
+    write that fails (full disk, ...) is reported in ``summary['errors']`` and does not stop the others."""
+    domain = domain_of(domain)
+    held = preflight(job, out_dir, domain, lock=lock)
+    try:
+        return _run_job(job, out_dir, domain, progress, verbose, pictures)
+    finally:
+        if held is not None:
+            held.release()
+
+
+def _run_job(job, out_dir, domain, progress, verbose, pictures) -> dict:
     from cone import steady_state
 
     from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
+    from vcc.io.outputs import guarded_write
     from vcc.chamber.results import write_results
 
     t0 = time.perf_counter()
-    os.makedirs(out_dir, exist_ok=True)
-    sim, res, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress)
+    sim, res, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress,
+                                              checked=True)
     lead = sim.domain.rank == 0
+    errors = list(report.get("errors", []))
     t_cons = time.perf_counter() - t0
     if report["interrupted"]:
-        return {"interrupted": True, "stage": "consolidation", "checkpoint": report["checkpoint"]}
+        return {"job": job.name, "interrupted": True, "stage": report.get("stage", "consolidation"),
+                "checkpoint": report["checkpoint"], "errors": errors}
     snapshots = {"consolidated": _snapshot(sim)}
     pen = penetrometer_from_job(job)
     sector = math.degrees(job.chamber.sector)
@@ -112,7 +130,6 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
                        hold_top=job.boundary.top_during_penetration == "fixed")
     finally:
         flag.restore()
-    write_checkpoint(sim, final)
     snapshots["end"] = _snapshot(sim)
     if progress is not None and hasattr(progress, "close"):
         progress.close()
@@ -127,27 +144,56 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
                   "depth_from": q.depth_from, "depth_to": q.depth_to, "window": 2.0 * pen.diameter,
                   "drift": q.drift, "tip_contacts": float(np.mean(s["tip_contacts"][s["depth"] >= start])),
                   "sigma_v": float(rep.wall_stress.get("top", job.boundary.sigma_v)), "units": "Pa, m, %"}
+        if "shaft_friction" in s:
+            g = steady_state(s["depth"], s["shaft_friction"], window=2.0 * pen.diameter, start_depth=start)
+            steady.update(fs_shaft=g.mean, fs_shaft_sem=g.sem, sleeve_length_standard=pen.standard_sleeve_length,
+                          sleeve_length_frictional=pen.sleeve_length)
     except ValueError as exc:
         steady = {"error": str(exc)}
     corr = correlation_for(job, rep)
+    interrupted = bool(pr.interrupted)
+    depth_reached = float(s["depth"][-1]) if len(s["depth"]) else 0.0
     summary = {"job": job.name, "ranks": sim.domain.size, "particles": sim.n_global,
                "checksum": sim.checksum(), "consolidation": report["consolidation"],
-               "penetration": {"steps": pr.steps, "seconds": pr.seconds, "interrupted": pr.interrupted,
-                               "inertial_number": pr.inertial_number,
-                               "depth_reached": float(s["depth"][-1]) if len(s["depth"]) else 0.0},
+               "penetration": {"steps": pr.steps, "seconds": pr.seconds, "interrupted": interrupted,
+                               "inertial_number": pr.inertial_number, "depth_target": float(job.cone.depth),
+                               "depth_reached": depth_reached},
                "steady": steady, "correlation": corr, "seconds": {"generate_consolidate": t_cons,
                                                                  "total": time.perf_counter() - t0}}
+    if interrupted:
+        summary.update(interrupted=True, stage="penetration", checkpoint=final)
+    # the results first (the most valuable and the smallest), then the checkpoint: a full disk at the
+    # checkpoint must not take the computed penetration with it
+    results = os.path.join(out_dir, f"{job.name}_results.h5")
     if lead:
-        results = os.path.join(out_dir, f"{job.name}_results.h5")
-        write_results(results, job, consolidation=dict(report["consolidation"]), penetration=pr, steady=steady,
-                      correlation=corr, fields=pr.fields, snapshots=snapshots,
-                      meta={"ranks": sim.domain.size, "particles": sim.n_global, "checksum": summary["checksum"]})
-        summary["results"] = results
-        if pictures:
-            summary["pictures"] = make_pictures(results, out_dir)
+        meta = {"ranks": sim.domain.size, "particles": sim.n_global, "checksum": summary["checksum"],
+                "interrupted": int(interrupted), "checkpoint": final}
+        try:
+            guarded_write(results, write_results, results, job, consolidation=dict(report["consolidation"]),
+                          penetration=pr, steady=steady, correlation=corr, fields=pr.fields, snapshots=snapshots,
+                          meta=meta)
+            summary["results"] = results
+        except OSError as exc:
+            errors.append(str(exc))
+    try:
+        write_checkpoint(sim, final)
+        summary["final_checkpoint"] = final
+    except OSError as exc:
+        errors.append(str(exc))
+    if lead:
+        if pictures and "results" in summary:
+            try:
+                summary["pictures"] = make_pictures(results, out_dir)
+            except (OSError, RuntimeError) as exc:
+                errors.append(f"pictures: {exc}")
+        summary["errors"] = errors
         summary["seconds"]["total"] = time.perf_counter() - t0
-        with open(os.path.join(out_dir, f"{job.name}_summary.json"), "w") as fh:
-            json.dump(summary, fh, indent=1, default=float)
+        path = os.path.join(out_dir, f"{job.name}_summary.json")
+        try:
+            guarded_write(path, write_json, path, summary)
+        except OSError as exc:
+            errors.append(str(exc))
+    summary["errors"] = errors
     return summary
 
 
@@ -158,9 +204,9 @@ def load_results(path: str) -> dict:
     from vcc.chamber.job import loads_job
     from vcc.chamber.results import read_series
 
-    s = read_series(path)
+    s = read_series(path, allow_interrupted=True)
     out = {"job": loads_job(s.pop("job_toml")), "steady": s.pop("steady"), "consolidation": s.pop("consolidation"),
-           "series": s}
+           "interrupted": s.pop("interrupted"), "series": s}
     with h5py.File(path, "r") as f:
         pen = f["penetration"]
         out["correlation"] = dict(pen["correlation"].attrs) if "correlation" in pen else {}
@@ -187,6 +233,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     pen = penetrometer_from_job(job)
     out = []
     name = job.name
+    label = f"{name} (INTERRUPTED)" if r["interrupted"] else name
     s = r["series"]
     st = r["steady"]
     steady = None
@@ -198,7 +245,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     p = os.path.join(out_dir, f"{name}_profile.png")
     plots.plot_profile(p, s["depth"], s["tip_resistance"], s["sleeve_friction"], steady=steady,
                        correlation=None if corr is None else {"Ticino chamber correlation": float(corr)},
-                       title=f"{name}: cone penetration", window=pen.diameter)
+                       title=f"{label}: cone penetration", window=pen.diameter)
     out.append(p)
     apex_z = float(s["apex_z"][-1]) if len(s["depth"]) else 0.0
     end = r["fields"].get("end")
@@ -221,11 +268,11 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
         cons = snaps.get("consolidated")
         if cons is not None:
             p = os.path.join(out_dir, f"{name}_specimen_zones.png")
-            plots.render_specimen_png(p, cons["x"], cons["radius"], cons["zone"], title=f"{name}: multi-scale zones")
+            plots.render_specimen_png(p, cons["x"], cons["radius"], cons["zone"], title=f"{label}: multi-scale zones")
             out.append(p)
             p = os.path.join(out_dir, f"{name}_specimen_mu_r.png")
             plots.render_specimen_png(p, cons["x"], cons["radius"], cons["mu_r"],
-                                    title=f"{name}: rolling friction mu_r")
+                                    title=f"{label}: rolling friction mu_r")
             out.append(p)
             if np.any(cons["mu_r"] > 0):
                 from vcc.analysis.shape import plot_histograms
@@ -236,7 +283,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
                 out.append(p)
         p = os.path.join(out_dir, f"{name}_rotation_end.png")
         plots.plot_specimen_slice(p, snap["x"], snap["radius"], rot,
-                                  title=f"{name}: particle rotation after penetration [rad]")
+                                  title=f"{label}: particle rotation after penetration [rad]")
         out.append(p)
     p = os.path.join(out_dir, f"{name}_cone.vtp")
     vtk.write_cone_vtk(p, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), tip_angle_deg=math.degrees(pen.apex_angle),
@@ -252,7 +299,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
             print(f"vcc: no Robertson chart: {exc}")
         else:
             p = os.path.join(out_dir, f"{name}_robertson.png")
-            plot_charts(res, p, title=f"{name}: steady penetration")
+            plot_charts(res, p, title=f"{label}: steady penetration")
             write_csv(res, os.path.join(out_dir, f"{name}_robertson.csv"))
             out.append(p)
     return out

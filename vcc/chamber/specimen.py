@@ -130,6 +130,15 @@ class SpecimenResult:
     log: list = field(default_factory=list)
 
 
+class GenerationInterrupted(Exception):
+    """generate() stopped on request (a signal): ``sim`` holds the partial specimen, ``message`` where it was."""
+
+    def __init__(self, sim, message: str):
+        super().__init__(f"specimen generation interrupted during {message}")
+        self.sim = sim
+        self.message = str(self)
+
+
 def chamber_volume(spec: SpecimenSpec, walls) -> float:
     """Volume [m^3] enclosed by the plates and the lateral wall (sector fraction included)."""
     height = walls[1].point[2] - walls[0].point[2]
@@ -141,8 +150,12 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              local_damping: float = 0.7, max_overlap: float = 0.005, max_growth: float = 0.03,
              min_growth: float = 1e-3, max_stall: int = 20, loosen: float = 0.06, strain_per_step: float = 2e-6, domain=None,
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
-             rotation: str | None = None, density_scale: float = 1.0) -> SpecimenResult:
+             rotation: str | None = None, density_scale: float = 1.0, stop=None) -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
+
+    stop: optional collective callable(sim) -> bool, asked after every expansion stage and compression chunk
+    (e.g. a signal flag agreed by all ranks); True raises GenerationInterrupted carrying the simulation, so that
+    the caller can write its state.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
     run's rotation mode (default 'resisted' with rolling resistance, else 'free').
@@ -199,6 +212,8 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
         k += 1
         if progress:
             progress("generate", grown / total, 1.0)
+        if stop is not None and stop(sim):
+            raise GenerationInterrupted(sim, f"radius expansion stage {k}, {grown / total:.3f} of the final radii")
     if grown < total * (1.0 - 1e-12):
         raise RuntimeError(f"radius expansion stopped after {k} stages at {grown / total:.3f} of the final radii: "
                            "the packing jams before its target; loosen the target porosity or give more stages")
@@ -230,6 +245,9 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
         sim.run(steps)
         if progress:
             progress("compress", v_target / chamber_volume(spec, walls), 1.0)
+        if stop is not None and stop(sim):
+            raise GenerationInterrupted(sim, "isotropic compression, at porosity "
+                                        f"{1.0 - solid / chamber_volume(spec, walls):.4f} (target {spec.porosity})")
     top.normal_speed = 0.0
     for ring in rings:
         ring.normal_speed = 0.0

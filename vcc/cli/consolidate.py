@@ -2,6 +2,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 from domain import make_domain
 
@@ -35,8 +36,17 @@ def main(argv=None) -> int:
     domain = make_domain(None)
     lead = domain.rank == 0
     bar = ProgressBar(enabled=lead and not args.quiet)
-    sim, res, rep, report = run_consolidation(job, args.out, domain=domain, verbose=lead, progress=bar)
+    try:
+        sim, res, rep, report = run_consolidation(job, args.out, domain=domain, verbose=lead, progress=bar)
+    except (OSError, ValueError) as exc:     # preflight: the same error on every rank, before any step
+        if lead:
+            print(f"vcc consolidate: error: {exc}", file=sys.stderr)
+        return 2
     bar.close()
+    if report["stage"] == "generation":
+        if lead:
+            print(f"vcc consolidate: INTERRUPTED: {report['note']}; partial specimen in {report['checkpoint']}")
+        return 1
     if lead:
         for line in res.log:
             print("vcc: " + line)

@@ -52,22 +52,33 @@ def main(argv=None) -> int:
     if lead and long:
         print(f"vcc run: warning: {long}", file=sys.stderr)
     bar = ProgressBar(enabled=lead and not args.quiet)
-    summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures)
+    try:
+        summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures)
+    except (OSError, ValueError) as exc:     # preflight: the same error on every rank, before any step
+        if lead:
+            print(f"vcc run: error: {exc}", file=sys.stderr)
+        return 2
     bar.close()
     if lead:
         print_summary(summary)
-    return 0 if not summary.get("interrupted") and not summary.get("penetration", {}).get("interrupted") else 1
+    return 0 if not summary.get("interrupted") and not summary.get("errors") else 1
 
 
 def print_summary(s: dict) -> None:
-    if s.get("interrupted"):
-        print(f"vcc run: interrupted during {s['stage']}; checkpoint {s['checkpoint']}")
+    for e in s.get("errors", []):
+        print(f"vcc run: error: {e}")
+    if s.get("interrupted") and s.get("stage") != "penetration":
+        print(f"vcc run: INTERRUPTED during {s['stage']}; checkpoint {s['checkpoint']}")
         return
     c = s["consolidation"]
     print(f"vcc run: {s['job']}: {s['particles']} grains on {s['ranks']} rank(s); consolidated "
           f"{'(converged)' if c['converged'] else '(NOT converged)'} to porosity {c['porosity']:.4f}, "
           f"Dr {100 * c['relative_density']:.1f} %")
     st, corr, p = s["steady"], s["correlation"], s["penetration"]
+    if s.get("interrupted"):
+        print(f"vcc run: INTERRUPTED during penetration at depth {p['depth_reached']:.4f} of "
+              f"{p['depth_target']:.4f} m: the numbers below are of the partial penetration; the results file is "
+              f"marked interrupted; continue from the checkpoint {s['checkpoint']}")
     if "qc" in st:
         print(f"vcc run: steady qc = {st['qc'] / 1e6:.3f} +- {st['qc_sem'] / 1e6:.3f} MPa, fs = {st['fs'] / 1e3:.1f} kPa, "
               f"Rf = {st['friction_ratio']:.2f} % over depth {st['depth_from']:.3f}-{st['depth_to']:.3f} m "

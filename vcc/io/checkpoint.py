@@ -54,6 +54,8 @@ from dataclasses import dataclass, field
 import h5py
 import numpy as np
 
+from vcc.io.outputs import write_error
+
 FORMAT = "vcc-checkpoint"
 VERSION = 1
 
@@ -126,6 +128,35 @@ def _digest(datasets: dict) -> str:
         a = np.ascontiguousarray(datasets[name])
         h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
         h.update(a.tobytes())
+    return h.hexdigest()
+
+
+# attributes left out of the state digest: the digests themselves and the completeness marker (set after)
+_UNHASHED_ATTRS = ("sha256", "sha256_state", "complete")
+
+
+def _attr_bytes(v) -> bytes:
+    if isinstance(v, bytes):
+        return b"s:" + v
+    if isinstance(v, str):
+        return b"s:" + v.encode()
+    a = np.asarray(v)
+    return f"{a.dtype.str}:{a.shape}:".encode() + a.tobytes()
+
+
+def state_digest(f) -> str:
+    """SHA-256 of everything a restart reads besides the datasets: every attribute of the file (step, time,
+    settings, contact and wall parameters, box, job, ...) and of each wall (position, normal, velocity, servo
+    state, last reading), with the datasets' digest. Written and checked on the open HDF5 file, so both sides
+    see the same types."""
+    h = hashlib.sha256()
+    for group in [f] + ([f["walls"][k] for k in sorted(f["walls"], key=int)] if "walls" in f else []):
+        h.update(f"[{group.name}]".encode())
+        for key in sorted(group.attrs):
+            if group.name == "/" and key in _UNHASHED_ATTRS:
+                continue
+            h.update(key.encode() + b"=" + _attr_bytes(group.attrs[key]) + b";")
+    h.update(_attr_bytes(f.attrs.get("sha256", "")))
     return h.hexdigest()
 
 
@@ -203,7 +234,7 @@ def write_checkpoint(sim, path: str) -> str:
         try:
             _write_file(sim, path, parts)
         except Exception as exc:  # noqa: BLE001 - reported on every rank below
-            error = f"checkpoint {path} could not be written: {type(exc).__name__}: {exc}"
+            error = f"checkpoint {write_error(path, exc)} (the previous {os.path.basename(path)}, if any, is kept)"
     errors = [e for e in sim.domain.allgather(error) if e]
     if errors:
         raise OSError(errors[0])
@@ -275,7 +306,10 @@ def _write_tmp(sim, tmp: str, datasets: dict, walls: list, n_particles: int, n_p
             wg.attrs["units"] = _json({"point": "m", "velocity": "m/s", "normal_speed": "m/s", "radius": "m",
                                        "span": "m", "reading_force": "N", "reading_stiffness": "N/m",
                                        "reading_normal_force": "N"})
+        for key, value in (getattr(sim, "checkpoint_meta", None) or {}).items():
+            a[f"meta_{key}"] = value            # e.g. the job as TOML: a restart compares it with its job
         a["sha256"] = _digest(datasets)
+        a["sha256_state"] = state_digest(f)
         f.flush()
         a["complete"] = 1          # last: a file without it was never finished
         f.flush()
@@ -422,6 +456,8 @@ def _read_open(path: str, f) -> Checkpoint:
     digest = _digest(datasets)
     if "sha256" not in a or _attr_str(a["sha256"]) != digest:
         raise _refuse(path, "the data do not match the stored SHA-256 (corrupt)")
+    if "sha256_state" in a and _attr_str(a["sha256_state"]) != state_digest(f):
+        raise _refuse(path, "the walls, servo state or run attributes do not match the stored SHA-256 (corrupt)")
     gid = datasets["particles/gid"]
     if n and not np.all(np.diff(gid) > 0):
         raise _refuse(path, "particles are not ordered by unique global id")
@@ -671,13 +707,15 @@ class SignalFlag:
 
 def install_signal_checkpoint(sim, path: str | None = None, signals=None) -> SignalFlag:
     """On SIGTERM/SIGINT set a flag (sim.checkpoint_signal) that a CheckpointSchedule turns into a checkpoint
-    at ``path`` (None: the schedule's path) on every rank, followed by CheckpointInterrupt. Main thread only."""
+    at ``path`` (None: the schedule's path) on every rank, followed by CheckpointInterrupt. Main thread only.
+    ``sim`` None: the flag only (a stage that makes its simulation later, e.g. specimen generation, polls it)."""
     if signals is None:
         signals = DEFAULT_SIGNALS
     flag = SignalFlag(None if path is None else os.fspath(path))
     for sig in signals:
         flag._previous[sig] = signal.signal(sig, flag)
-    sim.checkpoint_signal = flag
+    if sim is not None:
+        sim.checkpoint_signal = flag
     return flag
 
 
