@@ -174,6 +174,10 @@ def plot_stress_maps(path, r_edges, z_edges, fields: dict, cone=None, extra=(), 
             ax.fill(rr, zz, color="0.5", ec="k", lw=1.0, gid="cone")
         ax.set_xlabel("r [m]")
         ax.set_aspect("equal")
+        # few r ticks: a narrow panel's last tick label ran into its colour bar
+        from matplotlib.ticker import MaxNLocator
+
+        ax.xaxis.set_major_locator(MaxNLocator(3))
         ax.set_xlim(r_edges[0], r_edges[-1])
         ax.set_ylim(z_edges[0], z_edges[-1])
     axes[0].set_ylabel("z [m]")
@@ -184,14 +188,24 @@ def plot_stress_maps(path, r_edges, z_edges, fields: dict, cone=None, extra=(), 
     return fig
 
 
+def category_colours(n: int):
+    """n distinct RGB colours (tab10, then tab20) for categorical values such as zones."""
+    from matplotlib import colormaps
+
+    cm = colormaps["tab10" if n <= 10 else "tab20"]
+    return [tuple(float(c) for c in cm(k % cm.N)[:3]) for k in range(n)]
+
+
 def plot_specimen_slice(path, x, radius, values=None, slice_width: float | None = None, axis_point=(0.0, 0.0),
-                        cmap: str = "viridis", title: str | None = None, label: str = "", size=(6.0, 6.0)):
+                        cmap: str = "viridis", title: str | None = None, label: str = "", size=(6.0, 6.0),
+                        categories: dict | None = None):
     """Meridian slice of the specimen: grains whose centre lies within slice_width [m] of the plane y = y0
     through the axis, drawn as their circles of intersection with that plane (true size), coloured by
     ``values`` (e.g. zone or mu_r; None: one colour).
 
     x: (N, 3) centres [m]; radius: (N,) [m]; slice_width: half-width of the slab [m] (default the largest
-    radius); axis_point: (x0, y0) of the chamber axis [m].
+    radius); axis_point: (x0, y0) of the chamber axis [m]; categories: {value: legend text} for a categorical
+    ``values`` (e.g. zones): one colour per category and a legend instead of a colour bar.
     """
     from matplotlib.collections import PatchCollection
     from matplotlib.patches import Circle
@@ -210,7 +224,17 @@ def plot_specimen_slice(path, x, radius, values=None, slice_width: float | None 
     ax = fig.subplots()
     patches = [Circle((x[i, 0] - float(axis_point[0]), x[i, 2]), c) for i, c in zip(sel, cut)]
     coll = PatchCollection(patches, cmap=cmap, lw=0, gid="grains")
-    if values is not None:
+    if values is not None and categories:
+        from matplotlib.patches import Patch
+
+        v = _vector("values", values, len(radius))
+        keys = sorted(categories)
+        colours = category_colours(len(keys))
+        index = {k: i for i, k in enumerate(keys)}
+        coll.set_facecolor([colours[index.get(val, 0)] for val in v[sel]])
+        ax.legend(handles=[Patch(color=c, label=categories[k]) for k, c in zip(keys, colours)], fontsize=8,
+                  loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=min(3, len(keys)), title=label or None)
+    elif values is not None:
         v = _vector("values", values, len(radius))
         coll.set_array(v[sel])
         fig.colorbar(coll, ax=ax, label=label, shrink=0.8)
@@ -264,14 +288,15 @@ def _half(x, axis_point, cut):
 
 def render_specimen_png(path, x, radius, colour_by=None, title: str | None = None, cmap: str = "viridis",
                         cut: str = "half", backend: str = "auto", window_size=(1000, 800), label: str = "",
-                        axis_point=(0.0, 0.0), max_glyphs: int = 200_000) -> str:
+                        axis_point=(0.0, 0.0), max_glyphs: int = 200_000, categories: dict | None = None) -> str:
     """A picture of the specimen coloured by ``colour_by`` (per grain, e.g. zone or mu_r), returns the
     backend that drew it: "pyvista" (an off-screen 3-D render of spheres, cut="half" keeping the grains
     behind the meridian plane y = y_axis so that its section shows) or, where rendering is unavailable or
     backend="matplotlib", "matplotlib" (a meridian slice, vcc.analysis.plots.plot_specimen_slice).
 
     x: (N, 3) [m]; radius: (N,) [m]; window_size: (width, height) [pixels]; more than max_glyphs grains are
-    drawn as points instead of spheres.
+    drawn as points instead of spheres. categories: {value: legend text} for a categorical ``colour_by`` (zones):
+    one colour per category and a legend (a colour bar would read as a continuous quantity).
     """
     path = os.fspath(path)
     if not path.lower().endswith(".png"):
@@ -289,33 +314,52 @@ def render_specimen_png(path, x, radius, colour_by=None, title: str | None = Non
     if backend in ("auto", "pyvista"):
         try:
             _render_pyvista(path, x[keep], radius[keep], None if values is None else values[keep], title, cmap,
-                            window_size, label, max_glyphs)
+                            window_size, label, max_glyphs, categories)
             return "pyvista"
         except Exception:   # noqa: BLE001 - no OpenGL / no display: the matplotlib picture instead
             if backend == "pyvista":
                 raise
     dpi = 110
     plot_specimen_slice(path, x, radius, values, axis_point=axis_point, cmap=cmap, title=title, label=label,
-                        size=(window_size[0] / dpi, window_size[1] / dpi))
+                        size=(window_size[0] / dpi, window_size[1] / dpi), categories=categories)
     return "matplotlib"
 
 
-def _render_pyvista(path, x, radius, values, title, cmap, window_size, label, max_glyphs):
+def _render_pyvista(path, x, radius, values, title, cmap, window_size, label, max_glyphs, categories=None):
     pv = pyvista_module()
     cloud = pv.PolyData(x)
     cloud.point_data["radius"] = radius
     scalars = None
-    if values is not None:
+    rgb = False
+    legend = None
+    if values is not None and categories:
+        keys = sorted(categories)
+        colours = category_colours(len(keys))
+        index = {k: i for i, k in enumerate(keys)}
+        cloud.point_data["colour"] = np.array([colours[index.get(v, 0)] for v in values], float)
+        scalars, rgb = "colour", True
+        legend = [[categories[k], c] for k, c in zip(keys, colours)]
+    elif values is not None:
         cloud.point_data[label or "value"] = values
         scalars = label or "value"
     plotter = pv.Plotter(off_screen=True, window_size=list(window_size))
+    bar = dict(title=label or "value") if scalars is not None and not rgb else None
     try:
         if len(x) <= max_glyphs:
             sphere = pv.Sphere(radius=1.0, theta_resolution=10, phi_resolution=8)
             mesh = cloud.glyph(scale="radius", geom=sphere, orient=False)
-            plotter.add_mesh(mesh, scalars=scalars, cmap=cmap, show_scalar_bar=scalars is not None)
+            plotter.add_mesh(mesh, scalars=scalars, cmap=None if rgb else cmap, rgb=rgb,
+                             show_scalar_bar=bar is not None, scalar_bar_args=bar)
         else:
-            plotter.add_mesh(cloud, scalars=scalars, cmap=cmap, render_points_as_spheres=True, point_size=3)
+            plotter.add_mesh(cloud, scalars=scalars, cmap=None if rgb else cmap, rgb=rgb, render_points_as_spheres=True,
+                             point_size=3, show_scalar_bar=bar is not None, scalar_bar_args=bar)
+        if legend:
+            # one coloured line of text per category, bottom left, at a fixed font size: vtk's legend box
+            # scales its text to the box and clips long entries
+            plotter.add_text((label or "category") + ":", position=(12, 14 + 24 * len(legend)), font_size=10,
+                             color="black")
+            for k, (text, colour) in enumerate(reversed(legend)):
+                plotter.add_text(text, position=(12, 14 + 24 * k), font_size=10, color=colour)
         if title:
             plotter.add_text(title, font_size=10)
         plotter.view_xz(negative=True)   # from +y: onto the section y = y_axis of the half kept

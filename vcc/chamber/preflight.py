@@ -16,12 +16,12 @@ from vcc.chamber.estimate import estimate
 from vcc.io.outputs import RunLock, check_free_space, prepare_out_dir
 
 
-# bytes a checkpoint takes per particle [B]: the per-particle datasets (220 B), the wall history
-# (48 B per wall, ~8 walls) and the pair history (56 B per pair, ~3 pairs per grain)
-CHECKPOINT_BYTES_PER_PARTICLE = 220 + 48 * 8 + 56 * 3
-# a results file per particle and snapshot (gzip'd) plus the VTK particles; pictures ~4 MB in all
-RESULTS_BYTES_PER_PARTICLE = 300
-PICTURE_BYTES = 4e6
+# measured on the tiny chamber (3,006 grains): a checkpoint 449 B per particle after consolidation, 558 B with
+# the cone in; the results file 347 B per particle (three gzip'd snapshots); the VTK particles 107 B; the
+# pictures 0.9 MB. Rounded up, so that the check refuses only what cannot fit.
+CHECKPOINT_BYTES_PER_PARTICLE = 600
+RESULTS_BYTES_PER_PARTICLE = 500          # results + VTK particles
+PICTURE_BYTES = 2e6
 
 
 def planned_output_bytes(job, n_particles: int | None = None) -> float:
@@ -30,7 +30,7 @@ def planned_output_bytes(job, n_particles: int | None = None) -> float:
     if n_particles is None:
         n_particles = estimate(job).particles
     ck = CHECKPOINT_BYTES_PER_PARTICLE * n_particles
-    return 3.0 * ck + 3.0 * RESULTS_BYTES_PER_PARTICLE * n_particles + PICTURE_BYTES
+    return 3.0 * ck + RESULTS_BYTES_PER_PARTICLE * n_particles + PICTURE_BYTES
 
 
 def job_digest(job) -> str:

@@ -74,23 +74,56 @@ def correlation_for(job, rep) -> dict:
     return out
 
 
+class _Beating:
+    """A progress callable that also tells the watchdog that the run moves (on every rank)."""
+
+    def __init__(self, progress, dog):
+        self.progress, self.dog = progress, dog
+
+    def __call__(self, stage, *args):
+        self.dog.beat(stage)
+        if self.progress is not None:
+            self.progress(stage, *args)
+
+    def close(self):
+        if self.progress is not None and hasattr(self.progress, "close"):
+            self.progress.close()
+
+
 def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool = True,
-            pictures: bool = True, lock: bool = True) -> dict:
+            pictures: bool = True, lock: bool = True, watchdog: float | None = None) -> dict:
     """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0).
 
     Before any step: preflight (one job on all ranks, the folder writable with room, the run lock). After the
     penetration the results are written first, then the final checkpoint, the pictures and the summary; a
-    write that fails (full disk, ...) is reported in ``summary['errors']`` and does not stop the others."""
+    write that fails (full disk, ...) is reported in ``summary['errors']`` and does not stop the others.
+    ``watchdog`` [s]: no progress on a rank for that long aborts every rank, naming the rank and the stage,
+    after a per-rank state dump <name>_stalled[.rankR].h5 when the simulation exists (None or 0: no watchdog)."""
     domain = domain_of(domain)
     held = preflight(job, out_dir, domain, lock=lock)
+    dog = None
+    holder = {}
+    if watchdog:
+        from domain.watchdog import Watchdog
+
+        from vcc.engine.failure import write_state
+
+        def dump(msg):
+            if "sim" in holder:
+                write_state(os.path.join(out_dir, f"{job.name}_stalled.h5"), holder["sim"], reason=msg)
+
+        dog = Watchdog(watchdog, on_stall=dump).start()
+        progress = _Beating(progress, dog)
     try:
-        return _run_job(job, out_dir, domain, progress, verbose, pictures)
+        return _run_job(job, out_dir, domain, progress, verbose, pictures, holder)
     finally:
+        if dog is not None:
+            dog.stop()
         if held is not None:
             held.release()
 
 
-def _run_job(job, out_dir, domain, progress, verbose, pictures) -> dict:
+def _run_job(job, out_dir, domain, progress, verbose, pictures, holder) -> dict:
     from cone import steady_state
 
     from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
@@ -101,6 +134,7 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures) -> dict:
     sim, res, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress,
                                               checked=True)
     lead = sim.domain.rank == 0
+    holder["sim"] = sim
     errors = list(report.get("errors", []))
     t_cons = time.perf_counter() - t0
     if report["interrupted"]:
@@ -197,6 +231,28 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures) -> dict:
     return summary
 
 
+def _snapshot_depth(label: str, series) -> float:
+    """The cone's depth [m] at a snapshot: 0 when consolidated, the label's depth, the last depth at the end."""
+    if label == "consolidated":
+        return 0.0
+    if label.startswith("depth_") and label.endswith("m"):
+        return float(label[len("depth_"):-1])
+    return float(series["depth"][-1]) if len(series["depth"]) else 0.0
+
+
+def zone_legend(job) -> dict:
+    """{zone index: 'zone k: r < R mm, x factor, d50 ... mm'} for the zone pictures."""
+    zones = job.multiscale_zones().zones
+    d50 = job.sand.distribution.d50
+    out = {}
+    inner = 0.0
+    for k, z in enumerate(zones):
+        out[k] = (f"zone {k}: r {inner * 1e3:.0f}-{z.outer_radius * 1e3:.0f} mm, x{z.factor:g}, "
+                  f"d50 {d50 * z.factor * 1e3:.2f} mm")
+        inner = z.outer_radius
+    return out
+
+
 def load_results(path: str) -> dict:
     """Everything make_pictures needs from a results file: job, series, steady, correlation, fields, particles."""
     import h5py
@@ -265,14 +321,27 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
         vtk.write_particles_vtk(p, snap["x"], snap["radius"], zone=snap["zone"], psi=snap["psi"],
                                 mu_r=snap["mu_r"], rotation=rot, velocity=snap["v"])
         out.append(p)
+        # every snapshot (consolidated, at each field depth, the end) as a time series over the cone's depth
+        # [m]: ParaView plays the penetration back from <name>_penetration.pvd
+        entries = []
+        for k, (depth, lab) in enumerate(sorted((_snapshot_depth(lab, s), lab) for lab in snaps)):
+            sn = snaps[lab]
+            p = os.path.join(out_dir, f"{name}_particles_{k:03d}.vtp")
+            vtk.write_particles_vtk(p, sn["x"], sn["radius"], zone=sn["zone"], psi=sn["psi"], mu_r=sn["mu_r"],
+                                    rotation=np.linalg.norm(sn["rotation"], axis=1), velocity=sn["v"])
+            entries.append((depth, p))
+        p = os.path.join(out_dir, f"{name}_penetration.pvd")
+        vtk.write_pvd(p, entries)
+        out.append(p)
         cons = snaps.get("consolidated")
         if cons is not None:
             p = os.path.join(out_dir, f"{name}_specimen_zones.png")
-            plots.render_specimen_png(p, cons["x"], cons["radius"], cons["zone"], title=f"{label}: multi-scale zones")
+            plots.render_specimen_png(p, cons["x"], cons["radius"], cons["zone"], title=f"{label}: multi-scale zones",
+                                      categories=zone_legend(job), label="zone")
             out.append(p)
             p = os.path.join(out_dir, f"{name}_specimen_mu_r.png")
             plots.render_specimen_png(p, cons["x"], cons["radius"], cons["mu_r"],
-                                    title=f"{label}: rolling friction mu_r")
+                                    title=f"{label}: rolling friction mu_r", label="mu_r [-]")
             out.append(p)
             if np.any(cons["mu_r"] > 0):
                 from vcc.analysis.shape import plot_histograms
@@ -282,8 +351,8 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
                                 f"of the {len(cons['psi'])} grains")
                 out.append(p)
         p = os.path.join(out_dir, f"{name}_rotation_end.png")
-        plots.plot_specimen_slice(p, snap["x"], snap["radius"], rot,
-                                  title=f"{label}: particle rotation after penetration [rad]")
+        plots.plot_specimen_slice(p, snap["x"], snap["radius"], rot, label="accumulated rotation [rad]",
+                                  title=f"{label}: particle rotation after penetration")
         out.append(p)
     p = os.path.join(out_dir, f"{name}_cone.vtp")
     vtk.write_cone_vtk(p, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), tip_angle_deg=math.degrees(pen.apex_angle),

@@ -25,6 +25,19 @@ def int_at_least(minimum: int, what: str):
     return parse
 
 
+def seconds_at_least(minimum: float, what: str):
+    """argparse type: a number of seconds >= minimum (finite), with an error that says what is allowed."""
+    def parse(text: str) -> float:
+        try:
+            value = float(text)
+        except ValueError:
+            raise argparse.ArgumentTypeError(f"invalid number of seconds {text!r}") from None
+        if not (value >= minimum and value < float("inf")) or (minimum == 0 and value < 0):
+            raise argparse.ArgumentTypeError(f"must be {what}, not {text}")
+        return value
+    return parse
+
+
 positive_int = int_at_least(1, "a positive integer")
 non_negative_int = int_at_least(0, "an integer >= 0")
 

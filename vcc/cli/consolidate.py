@@ -7,8 +7,8 @@ import sys
 from domain import make_domain
 
 from vcc.chamber.prepare import run_consolidation
-from vcc.cli.common import chamber_job_or_error, error, output_folder
-from vcc.io.progress import ProgressBar
+from vcc.cli.common import chamber_job_or_error, error, output_folder, seconds_at_least
+from vcc.io.progress import DEFAULT_EVERY, ProgressBar
 
 
 
@@ -19,6 +19,8 @@ def build_parser() -> argparse.ArgumentParser:
                                 "(checkpoint) and OUT/<name>_consolidation.json.")
     k.add_argument("job", nargs="?", metavar="JOB", help="job file or name in jobs/ (default: small chamber)")
     k.add_argument("--out", default="out", help="output folder (default out)")
+    k.add_argument("--progress-every", type=seconds_at_least(1e-3, "> 0 [s]"), default=DEFAULT_EVERY, metavar="S",
+                   help="seconds between progress lines when the output is not a terminal (default 60)")
     k.add_argument("--quiet", action="store_true", help="no progress line")
     return k
 
@@ -35,7 +37,7 @@ def main(argv=None) -> int:
         return error("consolidate", exc)
     domain = make_domain(None)
     lead = domain.rank == 0
-    bar = ProgressBar(enabled=lead and not args.quiet)
+    bar = ProgressBar(enabled=lead and not args.quiet, every=args.progress_every)
     try:
         sim, res, rep, report = run_consolidation(job, args.out, domain=domain, verbose=lead, progress=bar)
     except (OSError, ValueError) as exc:     # preflight: the same error on every rank, before any step

@@ -8,8 +8,8 @@ from domain import make_domain
 
 from vcc.chamber import estimate
 from vcc.chamber.run import run_job
-from vcc.cli.common import chamber_job_or_error, error, output_folder, positive_int
-from vcc.io.progress import ProgressBar
+from vcc.cli.common import chamber_job_or_error, error, output_folder, seconds_at_least, positive_int
+from vcc.io.progress import DEFAULT_EVERY, ProgressBar
 from vcc.tools import demo
 
 JOBS = ("demo",)     # built-in jobs that are not chamber job files
@@ -23,6 +23,11 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("job", nargs="?", metavar="JOB", help="job file or name in jobs/ (default: embedded small chamber)")
     r.add_argument("--particles", type=positive_int, default=2000, help="demo only: number of spheres")
     r.add_argument("--out", default="out", help="output folder (default ./out)")
+    r.add_argument("--progress-every", type=seconds_at_least(1e-3, "> 0 [s]"), default=DEFAULT_EVERY, metavar="S",
+                   help="seconds between progress lines when the output is not a terminal (default 60)")
+    r.add_argument("--watchdog", type=seconds_at_least(0.0, ">= 0 [s] (0: off)"), default=1800.0, metavar="S",
+                   help="abort every rank when one makes no progress for S seconds, naming the rank and the "
+                   "stage (default 1800; 0: off)")
     r.add_argument("--quiet", action="store_true", help="no progress bar")
     r.add_argument("--no-pictures", action="store_true", help="results file only (no PNG/VTK)")
     return r
@@ -51,9 +56,10 @@ def main(argv=None) -> int:
     long = estimate.long_job_warning(est.seconds, est.ranks, est.rate)
     if lead and long:
         print(f"vcc run: warning: {long}", file=sys.stderr)
-    bar = ProgressBar(enabled=lead and not args.quiet)
+    bar = ProgressBar(enabled=lead and not args.quiet, every=args.progress_every)
     try:
-        summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures)
+        summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures,
+                          watchdog=args.watchdog or None)
     except (OSError, ValueError) as exc:     # preflight: the same error on every rank, before any step
         if lead:
             print(f"vcc run: error: {exc}", file=sys.stderr)

@@ -157,3 +157,25 @@ def write_cone_vtk(path, **cone_kwargs) -> str:
     path = _path(path, ".vtp")
     cone_surface(**cone_kwargs).save(path, binary=True)
     return path
+
+
+def write_pvd(path, entries) -> str:
+    """A ParaView collection (.pvd) that plays ``entries`` [(time, file path)] as a time series; the files are
+    referred to relative to the .pvd's folder (the set can be moved together). ``time`` is whatever the series
+    runs over (here the cone's depth [m], so the play-back slider reads in metres)."""
+    from xml.sax.saxutils import quoteattr
+
+    path = _path(path, ".pvd")
+    folder = os.path.dirname(os.path.abspath(path))
+    times = [float(t) for t, _ in entries]
+    if not entries or any(b < a for a, b in zip(times, times[1:])):
+        raise ValueError(f"{path}: the time series needs at least one entry in non-decreasing time, got {times}")
+    lines = ['<?xml version="1.0"?>',
+             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">', "  <Collection>"]
+    for t, f in entries:
+        rel = os.path.relpath(os.path.abspath(f), folder)
+        lines.append(f'    <DataSet timestep="{float(t):.9g}" group="" part="0" file={quoteattr(rel)}/>')
+    lines += ["  </Collection>", "</VTKFile>", ""]
+    with open(path, "w") as fh:
+        fh.write("\n".join(lines))
+    return path
