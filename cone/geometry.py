@@ -5,6 +5,8 @@ sleeve, shaft) that call the same contact kernel as particle pairs. Coordinates 
 from the apex, positive into the body (upwards for a cone pushed down).
 
 Standard cone (ISO 22476-1): 10 cm^2 base (d_c = 35.7 mm), 60 deg apex, 150 cm^2 sleeve (length 133.7 mm).
+A longer frictional length (the VCC studies' shaft friction over up to 1 m) is measured in two parts: the
+standard sleeve just above the tip (STANDARD_SLEEVE_PER_DIAMETER d_c long) and the rest of it.
 """
 from __future__ import annotations
 
@@ -12,6 +14,11 @@ import math
 from dataclasses import dataclass
 
 import numpy as np
+
+
+# the standard sleeve's length over the cone diameter: sleeve area / base area = 150 / 10 = pi d L / (pi d^2 / 4),
+# so L = 3.75 d (133.8 mm for the 35.68 mm of a 10 cm^2 base), scaled with the cone
+STANDARD_SLEEVE_PER_DIAMETER = 3.75
 
 
 def _bad(field, value, allowed):
@@ -71,16 +78,34 @@ class Penetrometer:
         """Lateral sleeve area pi d_c L_s [m^2]: fs = axial sleeve force / sleeve_area."""
         return math.pi * self.diameter * self.sleeve_length
 
+    @property
+    def standard_sleeve_length(self) -> float:
+        """Length [m] of the standard friction sleeve just above the tip: 3.75 d_c (150 cm^2 on the 10 cm^2
+        cone, scaled with the cone), or the whole frictional length where that is shorter."""
+        return min(STANDARD_SLEEVE_PER_DIAMETER * self.diameter, self.sleeve_length)
+
     def spans(self) -> dict:
-        """Axial spans [m] from the apex of the three parts: tip, sleeve, shaft (consecutive, no gap)."""
+        """Axial spans [m] from the apex of the parts: tip, sleeve (the standard sleeve), sleeve_upper (the
+        rest of the frictional length, only when it is longer than the standard sleeve), shaft (consecutive,
+        no gap)."""
         h = self.tip_height
         s = h + self.sleeve_length
-        return {"tip": (0.0, h), "sleeve": (h, s), "shaft": (s, s + self.shaft_length)}
+        out = {"tip": (0.0, h), "sleeve": (h, h + self.standard_sleeve_length)}
+        if self.sleeve_length > self.standard_sleeve_length:
+            out["sleeve_upper"] = (h + self.standard_sleeve_length, s)
+        out["shaft"] = (s, s + self.shaft_length)
+        return out
 
     def embedded_sleeve_length(self, apex_below_plate: float) -> float:
-        """Length [m] of the sleeve below a plane ``apex_below_plate`` [m] above the apex (the part in the
-        sand): 0 until the tip is in, at most ``sleeve_length``. fs is the shear stress on that area."""
+        """Length [m] of the whole frictional length below a plane ``apex_below_plate`` [m] above the apex (the
+        part in the sand): 0 until the tip is in, at most ``sleeve_length``. The VCC studies' fs is the shear
+        stress on that area."""
         return min(self.sleeve_length, max(0.0, apex_below_plate - self.tip_height))
+
+    def embedded_standard_sleeve_length(self, apex_below_plate: float) -> float:
+        """Length [m] of the standard sleeve below the plane ``apex_below_plate`` [m] above the apex: the
+        conventional fs (and Rf, the Robertson charts) is the shear stress on that area."""
+        return min(self.standard_sleeve_length, max(0.0, apex_below_plate - self.tip_height))
 
     def opening_radius(self, apex_below_plate: float) -> float:
         """Radius [m] of the penetrometer's cross-section at a plane ``apex_below_plate`` [m] above the apex:

@@ -6,8 +6,11 @@ constant speed. The top plate gets an opening that is always exactly the penetro
 the plate, so no grain can leave between them. The chamber servos keep acting (BC1-BC4).
 
 Measured every step and averaged over each output interval: the axial force on the tip and on the
-sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_e), x 360/sector, with L_e the sleeve's
-length below the top plate, at most its length; NaN until half a diameter of it is in), the number of grains
+sleeve (qc = F_tip / (pi d_c^2/4) and fs = F_sleeve / (pi d_c L_e), x 360/sector, with L_e the standard
+sleeve's length below the top plate (3.75 d_c, cone.Penetrometer.standard_sleeve_length), at most its length;
+NaN until half a diameter of it is in); a frictional length longer than the standard sleeve is a second wall
+(cone_sleeve_upper) and ``sleeve_friction_full_length`` is the mean shear over all of it in the sand, as the
+VCC studies plot it (the two are equal when the frictional length is the standard sleeve), the number of grains
 touching the tip, the wall stresses and the kinetic energy. Depth is the apex's travel below the top
 surface at the start of the stage.
 """
@@ -27,6 +30,7 @@ SERIES_UNITS = {
     "time": "s", "depth": "m", "tip_resistance": "Pa", "sleeve_friction": "Pa", "friction_ratio": "%",
     "tip_force": "N", "sleeve_force": "N", "shaft_force": "N", "tip_contacts": "1", "sleeve_contacts": "1",
     "top_plate_z": "m", "apex_z": "m", "sleeve_embedded": "m", "kinetic_energy": "J", "step": "1",
+    "sleeve_friction_full_length": "Pa", "sleeve_upper_force": "N", "full_length_embedded": "m",
 }
 
 
@@ -55,6 +59,10 @@ def penetrometer_walls(pen: Penetrometer, apex, grain_model, axis=(0.0, 0.0, 1.0
     if pen.sleeve_length > 0:
         walls.append(ShaftWall(name="cone_sleeve", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
                                span=sp["sleeve"], velocity=vel, contact=base.with_friction(pen.sleeve_friction)))
+    if "sleeve_upper" in sp:
+        walls.append(ShaftWall(name="cone_sleeve_upper", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
+                               span=sp["sleeve_upper"], velocity=vel,
+                               contact=base.with_friction(pen.sleeve_friction)))
     walls.append(ShaftWall(name="cone_shaft", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
                            span=sp["shaft"], velocity=vel, contact=base.with_friction(pen.shaft_friction)))
     return walls
@@ -81,9 +89,9 @@ class _Accumulator:
     def reset(self):
         self.n = 0
         self.sums = {"tip_force": 0.0, "sleeve_force": 0.0, "shaft_force": 0.0, "tip_contacts": 0.0,
-                     "sleeve_contacts": 0.0}
+                     "sleeve_contacts": 0.0, "sleeve_upper_force": 0.0}
 
-    def add(self, tip, sleeve, shaft):
+    def add(self, tip, sleeve, shaft, upper=None):
         self.n += 1
         s = self.sums
         s["tip_force"] += tip.reading.force[2] if tip.reading is not None else 0.0
@@ -93,6 +101,8 @@ class _Accumulator:
             s["sleeve_contacts"] += sleeve.reading.contacts
         if shaft.reading is not None:
             s["shaft_force"] += shaft.reading.force[2]
+        if upper is not None and upper.reading is not None:
+            s["sleeve_upper_force"] += upper.reading.force[2]
 
     def means(self):
         return {k: v / max(self.n, 1) for k, v in self.sums.items()}
@@ -130,9 +140,11 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
     z_surface = float(top.point[2])
     apex0 = np.array([float(top.point[0]), float(top.point[1]), z_surface])
     walls = penetrometer_walls(pen, apex0, sim.contact)
-    tip = walls[0]
-    sleeve = walls[1] if len(walls) == 3 else None
-    shaft = walls[-1]
+    named = {w.name: w for w in walls}
+    tip = named["cone_tip"]
+    sleeve = named.get("cone_sleeve")
+    upper = named.get("cone_sleeve_upper")
+    shaft = named["cone_shaft"]
     top.opening = lambda plate: pen.opening_radius(float(plate.point[2]) - float(tip.point[2]))
     sim.add_walls(walls)
     dt = sim.dt
@@ -156,10 +168,17 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
         qc = float(tip_resistance(m["tip_force"], pen.diameter, sector))
         # the sleeve's embedded length: a sleeve longer than the penetration touches grains only below the
         # plate, and fs is the shear stress on the area that carries it
-        embedded = pen.embedded_sleeve_length(float(top.point[2]) - float(tip.point[2]))
+        below = float(top.point[2]) - float(tip.point[2])
+        embedded = pen.embedded_standard_sleeve_length(below)
         fs = float(sleeve_friction(m["sleeve_force"], pen.diameter, embedded, sector)) \
             if sleeve is not None and embedded > 0.5 * pen.diameter else float("nan")
+        full = pen.embedded_sleeve_length(below)
+        fs_full = float(sleeve_friction(m["sleeve_force"] + m["sleeve_upper_force"], pen.diameter, full, sector)) \
+            if sleeve is not None and full > 0.5 * pen.diameter else float("nan")
         rows["sleeve_embedded"].append(embedded)
+        rows["full_length_embedded"].append(full)
+        rows["sleeve_friction_full_length"].append(fs_full)
+        rows["sleeve_upper_force"].append(m["sleeve_upper_force"] * factor)
         rows["tip_resistance"].append(qc)
         rows["sleeve_friction"].append(fs)
         rows["friction_ratio"].append(100.0 * fs / qc if qc > 0 else float("nan"))
@@ -182,7 +201,7 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = 360.0, ou
             out.interrupted = True
             break
         sim.step()
-        acc.add(tip, sleeve, shaft)
+        acc.add(tip, sleeve, shaft, upper)
         k += 1
         if k % output_every == 0 or k == n_steps:
             d, qc = record()

@@ -53,7 +53,7 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     failed checkpoint write is reported in report['errors'] and the run goes on (its state is in memory)."""
     from vcc.chamber.job import dumps_job
     from vcc.chamber.specimen import GenerationInterrupted
-    from vcc.io.checkpoint import SignalFlag, install_signal_checkpoint, write_checkpoint
+    from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
 
     if not checked:
         domain = domain_of(domain)

@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import datetime as _dt
 import hashlib
+import io
 import json
 import os
 
@@ -100,7 +101,10 @@ def write_results(path: str, job, *, consolidation: dict | None = None, penetrat
     from vcc.chamber.job import dumps_job
 
     tmp = path + ".tmp"
-    with h5py.File(tmp, "w") as f:
+    # built in memory, then written with plain file I/O (see vcc.io.checkpoint: HDF5 meeting a full disk can
+    # crash the process; a plain write raises ENOSPC)
+    buf = io.BytesIO()
+    with h5py.File(buf, "w") as f:
         a = f.attrs
         a["format"] = FORMAT
         a["version"] = VERSION
@@ -165,7 +169,16 @@ def write_results(path: str, job, *, consolidation: dict | None = None, penetrat
         a["sha256"] = results_digest(f)
         f.flush()
         a["complete"] = 1
-    os.replace(tmp, path)
+    try:
+        with open(tmp, "wb") as fh:
+            fh.write(buf.getbuffer())
+            fh.flush()
+            os.fsync(fh.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.remove(tmp)
+        raise
     return path
 
 

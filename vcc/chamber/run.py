@@ -178,10 +178,12 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, holder) -> dict:
                   "depth_from": q.depth_from, "depth_to": q.depth_to, "window": 2.0 * pen.diameter,
                   "drift": q.drift, "tip_contacts": float(np.mean(s["tip_contacts"][s["depth"] >= start])),
                   "sigma_v": float(rep.wall_stress.get("top", job.boundary.sigma_v)), "units": "Pa, m, %"}
-        if "shaft_friction" in s:
-            g = steady_state(s["depth"], s["shaft_friction"], window=2.0 * pen.diameter, start_depth=start)
-            steady.update(fs_shaft=g.mean, fs_shaft_sem=g.sem, sleeve_length_standard=pen.standard_sleeve_length,
-                          sleeve_length_frictional=pen.sleeve_length)
+        g = steady_state(s["depth"], s["sleeve_friction_full_length"], window=2.0 * pen.diameter,
+                         start_depth=start)
+        # fs, Rf and the Robertson points are of the standard sleeve; fs_full_length is the mean shear over
+        # the whole frictional length in the sand, as the VCC studies plot it
+        steady.update(fs_full_length=g.mean, fs_full_length_sem=g.sem,
+                      sleeve_length_standard=pen.standard_sleeve_length, sleeve_length_frictional=pen.sleeve_length)
     except ValueError as exc:
         steady = {"error": str(exc)}
     corr = correlation_for(job, rep)
@@ -196,12 +198,20 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, holder) -> dict:
                                                                  "total": time.perf_counter() - t0}}
     if interrupted:
         summary.update(interrupted=True, stage="penetration", checkpoint=final)
-    # the results first (the most valuable and the smallest), then the checkpoint: a full disk at the
-    # checkpoint must not take the computed penetration with it
+    # the final checkpoint, then the results: a failed write (full disk) removes its temporary file, so the
+    # results get the same room, and the results file says truthfully whether the checkpoint exists
+    try:
+        write_checkpoint(sim, final)
+        summary["final_checkpoint"] = final
+    except OSError as exc:
+        errors.append(str(exc))
+        if interrupted:
+            summary["checkpoint"] = f"NOT WRITTEN ({exc})"
     results = os.path.join(out_dir, f"{job.name}_results.h5")
     if lead:
         meta = {"ranks": sim.domain.size, "particles": sim.n_global, "checksum": summary["checksum"],
-                "interrupted": int(interrupted), "checkpoint": final}
+                "interrupted": int(interrupted),
+                "checkpoint": final if "final_checkpoint" in summary else "not written"}
         try:
             guarded_write(results, write_results, results, job, consolidation=dict(report["consolidation"]),
                           penetration=pr, steady=steady, correlation=corr, fields=pr.fields, snapshots=snapshots,
@@ -209,11 +219,6 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, holder) -> dict:
             summary["results"] = results
         except OSError as exc:
             errors.append(str(exc))
-    try:
-        write_checkpoint(sim, final)
-        summary["final_checkpoint"] = final
-    except OSError as exc:
-        errors.append(str(exc))
     if lead:
         if pictures and "results" in summary:
             try:

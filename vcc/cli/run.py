@@ -89,6 +89,11 @@ def print_summary(s: dict) -> None:
         print(f"vcc run: steady qc = {st['qc'] / 1e6:.3f} +- {st['qc_sem'] / 1e6:.3f} MPa, fs = {st['fs'] / 1e3:.1f} kPa, "
               f"Rf = {st['friction_ratio']:.2f} % over depth {st['depth_from']:.3f}-{st['depth_to']:.3f} m "
               f"({st['tip_contacts']:.1f} grains on the tip); inertial number {p['inertial_number']:.2g}")
+        if "fs_full_length" in st:
+            print(f"vcc run: fs on the standard sleeve ({1e3 * st['sleeve_length_standard']:.1f} mm, 3.75 d_c) "
+                  f"{st['fs'] / 1e3:.1f} kPa (fs, Rf and the Robertson charts use it); over the whole frictional "
+                  f"length in the sand (up to {1e3 * st['sleeve_length_frictional']:.0f} mm, as the VCC studies "
+                  f"plot it) {st['fs_full_length'] / 1e3:.1f} kPa")
     else:
         print(f"vcc run: no steady state: {st.get('error')}")
     print(f"vcc run: Ticino chamber correlation at this stress and density: qc = "

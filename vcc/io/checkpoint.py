@@ -44,6 +44,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import json
 import math
 import os
@@ -256,9 +257,16 @@ def _write_file(sim, path: str, parts: list) -> None:
 
     tmp = path + ".tmp"
     try:
-        _write_tmp(sim, tmp, datasets, walls, len(order), len(keys))
-        with open(tmp, "rb+") as fh:
+        # HDF5 is built in memory and written with plain file I/O: the HDF5 library, meeting a full disk
+        # while it flushes its metadata, can crash the process (a segmentation fault, measured on a 600 kB
+        # tmpfs); a plain write fails with ENOSPC, which write_checkpoint turns into a message
+        buf = io.BytesIO()
+        _write_tmp(sim, buf, datasets, walls, len(order), len(keys))
+        with open(tmp, "wb") as fh:
+            fh.write(buf.getbuffer())
+            fh.flush()
             os.fsync(fh.fileno())
+        del buf
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):

@@ -74,9 +74,9 @@ def check_free_space(path: str, planned_bytes: float, what: str = "the planned o
 
 def write_error(path: str, exc: BaseException) -> OSError:
     """An OSError naming the file, the reason and the free space left where it was written."""
-    reason = getattr(exc, "strerror", None) or str(exc)
-    if isinstance(exc, OSError) and exc.errno == errno.ENOSPC:
-        reason = "no space left on the device"
+    reason = f"{type(exc).__name__}: {exc}"
+    if isinstance(exc, OSError) and exc.errno == errno.ENOSPC or "No space left" in str(exc):
+        reason = "no space left on the device"     # h5py reports ENOSPC inside a longer message
     err = OSError(f"{path} could not be written: {reason} ({_mb(max(free_bytes(path), 0))} free in "
                   f"{os.path.dirname(os.path.abspath(path))})")
     err.errno = getattr(exc, "errno", None)
