@@ -120,25 +120,39 @@ def test_1_a_real_full_disk_gives_a_message_not_a_crash(tmpfs):
 
 
 # ------------------------------------------------------------------------------------------ 2 signal in generation
-@pytest.mark.slow
-def test_2_sigterm_during_specimen_generation_writes_a_checkpoint(tmp_path):
+def _signal_during_generation(tmp_path, ranks, signum):
+    from test_mpi import mpiexec
     from vcc.io.checkpoint import read_checkpoint
 
-    proc = subprocess.Popen([sys.executable, "-m", "vcc.cli.main", "consolidate", str(TINY), "--out", str(tmp_path),
-                             "--progress-every", "0.2"], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True,
-                            env=ENV)
+    cmd = [sys.executable, "-m", "vcc.cli.main", "consolidate", str(TINY), "--out", str(tmp_path),
+           "--progress-every", "0.2"]
+    if ranks > 1:
+        cmd = [mpiexec(), "--oversubscribe", "-n", str(ranks)] + cmd
+    proc = subprocess.Popen(cmd, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=ENV)
     lines = []
-    for line in proc.stdout:                       # plain lines: the output is a pipe
+    for line in proc.stdout:                       # plain lines, live: the output is a pipe
         lines.append(line)
-        if "generate" in line and "vcc:" in line:
-            proc.send_signal(signal.SIGTERM)
+        if line.startswith("vcc: generate"):
+            proc.send_signal(signum)
             break
     out, err = proc.communicate(timeout=300)
     assert proc.returncode == 1, "".join(lines) + out + err
     assert "INTERRUPTED" in out and "Traceback" not in err
     ck = read_checkpoint(tmp_path / "tiny_chamber_generation.h5")
-    assert len(ck) > 2000 and ck.attrs["meta_stage"] == "generation"
+    assert len(ck) > 2000 and ck.attrs["meta_stage"] == "generation" and ck.ranks == ranks
     assert "tiny_chamber" in ck.attrs["meta_job_toml"]
+
+
+@pytest.mark.slow
+def test_2_sigterm_during_specimen_generation_writes_a_checkpoint(tmp_path):
+    _signal_during_generation(tmp_path, 1, signal.SIGTERM)
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_2_16_under_mpiexec_progress_is_live_and_a_signal_in_generation_writes_a_checkpoint(tmp_path):
+    """Open MPI's mpiexec forwards SIGUSR1 to every rank (a SIGTERM to mpiexec kills them at once)."""
+    _signal_during_generation(tmp_path, 2, signal.SIGUSR1)
 
 
 # ------------------------------------------------------------------------------------------ 3 output folder
@@ -530,12 +544,12 @@ def test_8_a_restart_compares_the_job_and_honours_the_stresses(interrupted_run):
     ck = out / "tiny_chamber_consolidated.h5"
     job = tiny_job()
     assert job_differences(str(ck), job) == []
-    other = tiny_job(**{'sigma_v = "100 kPa"': 'sigma_v = "800 kPa"', "seed = 3": "seed = 5"})
+    other = tiny_job(**{'sigma_v = "100 kPa"': 'sigma_v = "150 kPa"', "seed = 3": "seed = 5"})
     diff = job_differences(str(ck), other)
     assert [d.split(":")[0] for d in diff] == ["boundary.sigma_v", "run.seed"]
     kw = dict(sector=360.0, wall_contact=job.wall_contact_model())
     with pytest.raises(ValueError, match=r"job differs from the checkpoint's \(boundary.sigma_v: .*run.seed"):
-        restart_chamber(str(ck), job.contact_model(), "BC1", 800e3, 50e3, job=other, **kw)
+        restart_chamber(str(ck), job.contact_model(), "BC1", 150e3, 50e3, job=other, **kw)
     same = restart_chamber(str(ck), job.contact_model(), "BC1", 100e3, 50e3, job=job, **kw)
     targets = {w.name: w.controller.target_stress for w in same.walls if hasattr(w.controller, "target_stress")}
     assert targets["top"] == 100e3 and targets["bottom"] == 100e3

@@ -12,14 +12,15 @@ import json
 import math
 import os
 import time
+import warnings
 
 import numpy as np
 
 from vcc.io.outputs import guarded_write
-from vcc.chamber.job import Job
+from vcc.chamber.job import Job, dumps_job, loads_job
 from vcc.chamber.consolidate import consolidate
 from vcc.chamber.preflight import domain_of, preflight, write_json
-from vcc.chamber.specimen import SpecimenSpec, generate
+from vcc.chamber.specimen import GenerationInterrupted, SpecimenSpec, generate
 
 
 def specimen_spec(job: Job) -> SpecimenSpec:
@@ -51,8 +52,6 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     for inspection: generation starts again from the seed) and one during consolidation
     <name>_consolidated.h5 (restartable); the report says ``interrupted`` and where the checkpoint is. A
     failed checkpoint write is reported in report['errors'] and the run goes on (its state is in memory)."""
-    from vcc.chamber.job import dumps_job
-    from vcc.chamber.specimen import GenerationInterrupted
     from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
 
     if not checked:
@@ -138,7 +137,6 @@ def _flat(d: dict, prefix: str = "") -> dict:
 def job_differences(ck_or_path, job: Job) -> list:
     """Keys (``section.key: file value -> job value``) where ``job`` differs from the job a checkpoint was
     written by (its meta_job_toml); ['(the checkpoint records no job)'] for a file without one."""
-    from vcc.chamber.job import loads_job
     from vcc.io.checkpoint import read_checkpoint
 
     ck = read_checkpoint(ck_or_path) if isinstance(ck_or_path, (str, os.PathLike)) else ck_or_path
@@ -162,8 +160,6 @@ def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float
     difference raises ValueError listing the keys unless ``allow_job_differences``. ``sigma_v``, ``sigma_h``
     [Pa] are honoured: where they differ from the servo targets in the file, the servos take the given ones
     (with a warning: the continuation is then not the uninterrupted run)."""
-    import warnings
-
     from vcc.io.checkpoint import read_checkpoint, restart
     from vcc.chamber.consolidate import attach_to_walls
 

@@ -17,6 +17,9 @@ import time
 
 import numpy as np
 
+from domain.watchdog import Watchdog
+
+from vcc.engine.failure import write_state
 from vcc.chamber.preflight import domain_of, preflight, write_json
 from vcc.chamber.prepare import run_consolidation
 from vcc.chamber.penetrate import penetrate, penetrometer_from_job
@@ -104,10 +107,6 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
     dog = None
     holder = {}
     if watchdog:
-        from domain.watchdog import Watchdog
-
-        from vcc.engine.failure import write_state
-
         def dump(msg):
             if "sim" in holder:
                 write_state(os.path.join(out_dir, f"{job.name}_stalled.h5"), holder["sim"], reason=msg)
