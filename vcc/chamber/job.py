@@ -41,6 +41,7 @@ sections against each other, and the embedded small chamber.
 from __future__ import annotations
 
 import math
+import re
 import tomllib
 from dataclasses import MISSING, dataclass, field, replace
 from pathlib import Path
