@@ -81,8 +81,10 @@ class Penetrometer:
     @property
     def standard_sleeve_length(self) -> float:
         """Length [m] of the standard friction sleeve just above the tip: 3.75 d_c (150 cm^2 on the 10 cm^2
-        cone, scaled with the cone), or the whole frictional length where that is shorter."""
-        return min(STANDARD_SLEEVE_PER_DIAMETER * self.diameter, self.sleeve_length)
+        cone, scaled with the cone), or the whole frictional length where that is shorter or within 2 % of it
+        (the ISO sleeve of 133.7 mm on a 35.6 mm cone is 3.756 d_c: one sleeve, not two)."""
+        std = STANDARD_SLEEVE_PER_DIAMETER * self.diameter
+        return self.sleeve_length if self.sleeve_length <= 1.02 * std else std
 
     def spans(self) -> dict:
         """Axial spans [m] from the apex of the parts: tip, sleeve (the standard sleeve), sleeve_upper (the

@@ -413,6 +413,7 @@ def test_18_the_standard_sleeve_is_150_cm2_on_the_10_cm2_cone_and_scales_with_it
     assert pen.standard_sleeve_length == pytest.approx(0.1338, abs=2e-4)
     assert math.pi * d * pen.standard_sleeve_length == pytest.approx(150e-4, rel=1e-12)
     assert Penetrometer(diameter=0.0356, sleeve_length=1.0).standard_sleeve_length == pytest.approx(0.1335, abs=1e-4)
+    assert Penetrometer(diameter=0.0356, sleeve_length=0.15).standard_sleeve_length == pytest.approx(0.1335, abs=1e-4)
     half = Penetrometer(diameter=0.5 * d, sleeve_length=1.0)
     assert half.standard_sleeve_length == pytest.approx(0.5 * pen.standard_sleeve_length, rel=1e-12)
     sp = pen.spans()
@@ -420,6 +421,8 @@ def test_18_the_standard_sleeve_is_150_cm2_on_the_10_cm2_cone_and_scales_with_it
     assert sp["sleeve_upper"] == (sp["sleeve"][1], pen.tip_height + 1.0) and sp["shaft"][0] == pen.tip_height + 1.0
     short = Penetrometer(diameter=0.025, sleeve_length=0.03)
     assert short.standard_sleeve_length == 0.03 and "sleeve_upper" not in short.spans()
+    iso = Penetrometer()                               # 35.6 mm, 133.7 mm: the standard sleeve itself
+    assert iso.standard_sleeve_length == iso.sleeve_length and "sleeve_upper" not in iso.spans()
     # embedded lengths: the standard sleeve fills first
     assert pen.embedded_standard_sleeve_length(pen.tip_height + 0.05) == pytest.approx(0.05)
     assert pen.embedded_standard_sleeve_length(pen.tip_height + 0.5) == pytest.approx(pen.standard_sleeve_length)
