@@ -199,6 +199,8 @@ def test_4_a_second_run_of_the_job_in_the_same_folder_is_refused(tmp_path):
         RunLock(tmp_path, "other_job").acquire().release()       # another job may share the folder
         proc = vcc_cli("run", TINY, "--out", tmp_path)
         assert proc.returncode == 2 and "another run of this job" in proc.stderr, proc.stderr
+        proc = vcc_cli("consolidate", TINY, "--out", tmp_path)
+        assert proc.returncode == 2 and "another run of this job" in proc.stderr, proc.stderr
     assert not Path(lock.path).exists()
     # a lock left by a dead process on this host is taken over
     dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
@@ -383,6 +385,11 @@ def test_16_progress_off_a_terminal_is_one_flushed_line_every_interval():
     lines = text.splitlines()
     assert 5 <= len(lines) <= 7                        # the first, one a minute, the end
     assert all(line.startswith("vcc: penetrate") and "qc" in line for line in lines)
+    # consolidation stops when it converges, short of its step budget: its ETA is a bound and says so
+    bar("consolidate", 100, 10000, {"top": 1e5}, 1e-3)
+    clock.t += 100.0
+    bar("consolidate", 200, 10000, {"top": 1e5}, 1e-3)
+    assert "stage ETA <=" in out.getvalue().splitlines()[-1]
     tty = ProgressBar(stream=io.StringIO(), plain=False)
     tty("generate", 0.5, 1.0)
     assert tty.stream.getvalue().startswith("\r")

@@ -45,18 +45,27 @@ def shape_assigner(job: Job):
 def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool = True, progress=None,
                       checked: bool = False):
     """Generate the job's specimen and consolidate it; returns (sim, specimen result, consolidation report,
-    report dict). ``checked``: the caller ran vcc.chamber.run.preflight already (else it runs here, without
-    the run lock's release being the caller's business: vcc consolidate takes no lock).
+    report dict). ``checked``: the caller ran vcc.chamber.preflight.preflight already and holds the lock
+    (else both happen here, the lock held until this returns).
 
     A signal (SIGTERM, SIGINT, SIGUSR1) during generation writes <name>_generation.h5 (the partial specimen,
     for inspection: generation starts again from the seed) and one during consolidation
     <name>_consolidated.h5 (restartable); the report says ``interrupted`` and where the checkpoint is. A
     failed checkpoint write is reported in report['errors'] and the run goes on (its state is in memory)."""
+    if checked:
+        return _run_consolidation(job, out_dir, domain, verbose, progress)
+    domain = domain_of(domain)
+    held = preflight(job, out_dir, domain, lock=True)
+    try:
+        return _run_consolidation(job, out_dir, domain, verbose, progress)
+    finally:
+        if held is not None:
+            held.release()
+
+
+def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress):
     from vcc.io.checkpoint import install_signal_checkpoint, write_checkpoint
 
-    if not checked:
-        domain = domain_of(domain)
-        preflight(job, out_dir, domain, lock=False)
     t0 = time.perf_counter()
     spec = specimen_spec(job)
     meta = {"job_toml": dumps_job(job), "job_name": job.name}

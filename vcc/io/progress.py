@@ -14,6 +14,9 @@ import sys
 import time
 
 DEFAULT_EVERY = 60.0      # [s] between plain lines on a non-terminal
+# stages whose total is a step budget they usually stop short of (consolidation ends when it converges): their
+# ETA is an upper bound and says so
+UPPER_BOUND_STAGES = ("consolidate",)
 
 
 class ProgressBar:
@@ -93,7 +96,8 @@ class ProgressBar:
                 if len(info) > 1:
                     line += f"  unbal {info[1]:.1e}"
         eta = self.eta(now, frac)
-        line += f"  {now - self.t0:6.0f} s" + (f"  stage ETA {eta:5.0f} s" if eta == eta else "")
+        bound = "<= " if stage in UPPER_BOUND_STAGES else ""
+        line += f"  {now - self.t0:6.0f} s" + (f"  stage ETA {bound}{eta:5.0f} s" if eta == eta else "")
         if self.plain:
             self.stream.write(line[:170] + "\n")
         else:
