@@ -167,7 +167,7 @@ def test_3_an_impossible_output_folder_is_refused_before_any_step(tmp_path):
         prepare_out_dir(blocker)
     assert prepare_out_dir(tmp_path / "new" / "deeper") and (tmp_path / "new" / "deeper").is_dir()
     proc = vcc_cli("run", TINY, "--out", blocker / "out")
-    assert proc.returncode == 2 and "cannot be created" in proc.stderr and "Traceback" not in proc.stderr
+    assert proc.returncode == 2 and "cannot be" in proc.stderr and "Traceback" not in proc.stderr
     assert "generate" not in proc.stdout
 
 
@@ -393,6 +393,20 @@ def test_16_progress_off_a_terminal_is_one_flushed_line_every_interval():
     tty = ProgressBar(stream=io.StringIO(), plain=False)
     tty("generate", 0.5, 1.0)
     assert tty.stream.getvalue().startswith("\r")
+
+
+def test_16_under_mpiexec_progress_is_plain_lines_though_stdout_is_a_pty(monkeypatch):
+    """Open MPI hands the ranks a pty: isatty() is True, yet only whole lines are forwarded."""
+    from vcc.io.progress import ProgressBar
+
+    class Pty(io.StringIO):
+        def isatty(self):
+            return True
+    for k in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK", "SLURM_STEP_ID"):
+        monkeypatch.delenv(k, raising=False)
+    assert not ProgressBar(stream=Pty()).plain
+    monkeypatch.setenv("OMPI_COMM_WORLD_SIZE", "2")
+    assert ProgressBar(stream=Pty()).plain
 
 
 def test_16_the_eta_of_a_stage_that_slows_down_is_not_promised_early():

@@ -1,6 +1,7 @@
 """Progress of a long run (rank 0 only): stage, fraction, depth and qc, elapsed time and an ETA.
 
-On a terminal: one line redrawn in place. On anything else (a batch log, a pipe, mpiexec's forwarding): one
+On a terminal: one line redrawn in place. On anything else (a batch log, a pipe, mpiexec's forwarding, which
+hands the ranks a pty but passes on only whole lines): one
 plain line every ``every`` seconds (default 60), each ended and flushed, so a log reads line by line and
 mpiexec forwards it at once (a carriage-return line without an end is held until the stage ends).
 
@@ -10,6 +11,7 @@ expansion takes smaller steps as the packing fills) is not promised an early end
 """
 from __future__ import annotations
 
+import os
 import sys
 import time
 
@@ -17,6 +19,12 @@ DEFAULT_EVERY = 60.0      # [s] between plain lines on a non-terminal
 # stages whose total is a step budget they usually stop short of (consolidation ends when it converges): their
 # ETA is an upper bound and says so
 UPPER_BOUND_STAGES = ("consolidate",)
+
+
+def under_mpi_launcher() -> bool:
+    """Whether mpiexec (or srun) started this process: Open MPI gives the ranks a pty, so stdout says it is a
+    terminal, but mpiexec forwards only whole lines -- a redrawn line would appear when the stage ends."""
+    return any(k in os.environ for k in ("OMPI_COMM_WORLD_SIZE", "PMI_SIZE", "PMIX_RANK", "SLURM_STEP_ID"))
 
 
 class ProgressBar:
@@ -35,7 +43,7 @@ class ProgressBar:
         self.stream = stream if stream is not None else sys.stdout
         if plain is None:
             isatty = getattr(self.stream, "isatty", None)
-            plain = not (callable(isatty) and isatty())
+            plain = not (callable(isatty) and isatty()) or under_mpi_launcher()
         self.plain = plain
         self.width = width
         self.min_interval = min_interval
