@@ -8,23 +8,24 @@ checkpoint before stopping.
 """
 from __future__ import annotations
 
-import json
+import math
 import os
 import time
-
-import math
+import warnings
 
 from scaling import MultiScaleZones, porosity_by_zone
 
 from vcc.analysis.shape import assign_rolling_friction
 from vcc.chamber.checkpoints import JobCheckpoints
 from vcc.chamber.consolidate import ConsolidationReport, consolidate, consolidation_stage_text, switch_boundary
-from vcc.chamber.job import Job
+from vcc.chamber.job import Job, dumps_job, loads_job
 from vcc.chamber.penetrate import penetrometer_contact, penetrometer_from_job
-from vcc.chamber.specimen import SpecimenSpec, generate, generation_contact, specimen_radii
+from vcc.chamber.preflight import domain_of, preflight, write_json
+from vcc.chamber.specimen import GenerationInterrupted, SpecimenSpec, generate, generation_contact, specimen_radii
 from vcc.chamber.walls import FULL_CIRCLE, attach_to_walls
 from vcc.io.checkpoint import read_checkpoint, restart, write_checkpoint
 from vcc.engine.timestep import stable_time_step
+from vcc.io.outputs import guarded_write
 from vcc.io.signals import install_signal_checkpoint
 from vcc.lab.servo import FixedWall
 
@@ -95,15 +96,41 @@ def zone_porosity(sim, spec: SpecimenSpec, emin: float, emax: float) -> dict:
 
 
 def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool = True, progress=None,
-                      checkpoints=None, resume=None):
+                      checkpoints=None, resume=None, checked: bool = False):
     """Generate the job's specimen and consolidate it; returns (sim, specimen record, report, report dict).
 
     Consolidation is always under BC1 to (sigma_v, sigma_h); then the job's BC (switch_boundary).
     checkpoints: a vcc.chamber.checkpoints.JobCheckpoints (default: the job's ``run.checkpoint_every`` in
-    ``out_dir``); resume: (path, Checkpoint) of a checkpoint taken in this stage, to continue from it.
-    """
+    ``out_dir``); resume: (path, Checkpoint) of a checkpoint taken in this stage, to continue from it (the
+    job recorded in it must be this job). ``checked``: the caller ran vcc.chamber.preflight.preflight already
+    and holds the lock (else both happen here, the lock held until this returns).
+
+    A signal (SIGTERM, SIGINT, SIGUSR1) during generation or consolidation writes a stage checkpoint
+    <name>_checkpoint_<step>.h5 where it stopped (``vcc run --resume`` goes on from there); the report says
+    ``interrupted``, the stage and the checkpoint. A failed checkpoint write is reported in report['errors']
+    and the run goes on (its state is in memory). Every checkpoint records the job (meta_job_toml)."""
+    if checked:
+        return _run_consolidation(job, out_dir, domain, verbose, progress, checkpoints, resume)
+    domain = domain_of(domain)
+    held = preflight(job, out_dir, domain, lock=True)
+    try:
+        return _run_consolidation(job, out_dir, domain, verbose, progress, checkpoints, resume)
+    finally:
+        if held is not None:
+            held.release()
+
+
+def _refuse_other_job(path: str, ck, job: Job) -> None:
+    diff = job_differences(ck, job)
+    if diff:
+        raise ValueError(f"resume from {path}: the job differs from the checkpoint's ({'; '.join(diff)}); refused")
+
+
+def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, checkpoints, resume):
     os.makedirs(out_dir, exist_ok=True)
     t0 = time.perf_counter()
+    meta = {"job_toml": dumps_job(job), "job_name": job.name}
+    errors = []
     spec = specimen_spec(job)
     if checkpoints is None:
         checkpoints = JobCheckpoints(out_dir, job.name, job.run.checkpoint_every)
@@ -112,6 +139,7 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
     if stage in (None, "generate"):
         gen_resume = None
         if stage == "generate":
+            _refuse_other_job(resume[0], resume[1], job)
             record = resume[1].stage["state"]
             model = generation_contact(job.contact_model(), job.consolidation.generation_friction, record["phase"])
             gen_resume = (restart(resume[0], model, wall_contact=job.wall_contact_model(), domain=domain,
@@ -119,14 +147,33 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
             checkpoints.last = max(checkpoints.last, gen_resume[0].step_count)
 
         def on_stage(s, record):
+            s.checkpoint_meta = dict(meta, stage="generation")
             checkpoints.maybe(s, lambda: {"stage": "generate", "state": record()})
 
-        res = generate(spec, job.contact_model(), dt_safety=job.run.dt_safety, n_rings=bd.rings,
-                       local_damping=job.contact.local_damping, domain=domain, verbose=verbose, progress=progress,
-                       shape=shape_assigner(job), wall_contact=job.wall_contact_model(), rotation=job.shape.rotation,
-                       friction_during=job.consolidation.generation_friction, density_scale=job.run.density_scale,
-                       time_step_contacts=time_step_contacts(job), checkpoint=on_stage, resume=gen_resume,
-                       gravity=job.run.gravity)
+        # generation makes its simulation inside: the flag only, polled by generate at its safe points
+        gen_flag = install_signal_checkpoint(None)
+        try:
+            res = generate(spec, job.contact_model(), dt_safety=job.run.dt_safety, n_rings=bd.rings,
+                           local_damping=job.contact.local_damping, domain=domain, verbose=verbose,
+                           progress=progress, shape=shape_assigner(job), wall_contact=job.wall_contact_model(),
+                           rotation=job.shape.rotation, friction_during=job.consolidation.generation_friction,
+                           density_scale=job.run.density_scale, time_step_contacts=time_step_contacts(job),
+                           checkpoint=on_stage, resume=gen_resume, gravity=job.run.gravity,
+                           stop=lambda s: s.domain.any(gen_flag.signum is not None))
+        except GenerationInterrupted as exc:
+            sim = exc.sim
+            sim.checkpoint_meta = dict(meta, stage="generation")
+            try:
+                path = checkpoints.write(sim, {"stage": "generate", "state": exc.record})
+            except OSError as err:
+                errors.append(str(err))
+                path = f"NOT WRITTEN ({err})"
+            report = {"job": job.to_dict(), "particles": sim.n_global, "ranks": sim.domain.size,
+                      "interrupted": True, "stage": "generation", "checkpoint": path, "errors": errors,
+                      "seconds": time.perf_counter() - t0, "note": exc.message}
+            return sim, None, None, report
+        finally:
+            gen_flag.restore()
         sim = res.sim
         specimen = _specimen_record(res)
         state = None
@@ -136,8 +183,9 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
             raise ValueError(f"{path0}: a checkpoint of stage {ck.stage.get('stage')!r}, not 'consolidate'")
         sim = restart_chamber(path0, job.contact_model(), "BC1", bd.sigma_v, bd.sigma_h, spec.sector,
                               wall_contact=job.wall_contact_model(), domain=domain,
-                              tolerance=job.consolidation.stress_tolerance, verbose=verbose)
+                              tolerance=job.consolidation.stress_tolerance, verbose=verbose, job=job)
         specimen, state = ck.stage["specimen"], ck.stage["state"]
+    sim.checkpoint_meta = dict(meta, stage="consolidation")
     checkpoints.last = max(checkpoints.last, sim.step_count)
     path = os.path.join(out_dir, f"{job.name}_consolidated.h5")
     flag = install_signal_checkpoint(sim, path)
@@ -169,8 +217,17 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
         switch_boundary(sim, bd.bc)
     elif last["state"] is not None and checkpoints.last != sim.step_count:
         # stopped by a signal at a check: a checkpoint there, where --resume goes on from
-        checkpoints.write(sim, {"stage": "consolidate", "specimen": specimen, "state": last["state"]})
-    write_checkpoint(sim, path)
+        try:
+            checkpoints.write(sim, {"stage": "consolidate", "specimen": specimen, "state": last["state"]})
+        except OSError as err:
+            errors.append(str(err))
+    try:
+        write_checkpoint(sim, path)
+    except OSError as err:
+        errors.append(str(err))
+        if sim.domain.rank == 0:
+            print(f"vcc: warning: {err}; the run goes on from memory")
+    sim.checkpoint_meta = dict(meta, stage="penetration")
     report = {"job": job.to_dict(), "particles": sim.n_global, "ranks": sim.domain.size,
               "checksum": sim.checksum(), "specimen_log": specimen["log"],
               "zone_porosity_after_generation": specimen["zone_porosity"],
@@ -187,10 +244,15 @@ def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool
                                 "gravity": job.run.gravity, "bottom_surcharge_Pa": surcharge},
               "after_consolidation": zone_porosity(sim, spec, job.sand.emin, job.sand.emax),
               "seconds": time.perf_counter() - t0, "checkpoint": path, "interrupted": flag.signum is not None,
-              "resumed_from": None if resume is None else resume[0]}
+              "stage": "consolidation", "errors": errors, "resumed_from": None if resume is None else resume[0]}
+    if flag.signum is not None and checkpoints.written:
+        report["checkpoint"] = checkpoints.written[-1]       # the stage checkpoint --resume goes on from
     if sim.domain.rank == 0:
-        with open(os.path.join(out_dir, f"{job.name}_consolidation.json"), "w") as f:
-            json.dump(report, f, indent=1, default=float)
+        jpath = os.path.join(out_dir, f"{job.name}_consolidation.json")
+        try:
+            guarded_write(jpath, write_json, jpath, report)
+        except OSError as err:
+            errors.append(str(err))
     return sim, specimen, rep, report
 
 
@@ -202,13 +264,49 @@ def report_from_dict(d: dict):
                                0.0)
 
 
+def _flat(d: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in d.items():
+        key = f"{prefix}{k}"
+        if isinstance(v, dict):
+            out.update(_flat(v, key + "."))
+        else:
+            out[key] = v
+    return out
+
+
+def job_differences(ck_or_path, job: Job) -> list:
+    """Keys (``section.key: file value -> job value``) where ``job`` differs from the job a checkpoint was
+    written by (its meta_job_toml); ['(the checkpoint records no job)'] for a file without one."""
+    ck = read_checkpoint(ck_or_path) if isinstance(ck_or_path, (str, os.PathLike)) else ck_or_path
+    text = ck.attrs.get("meta_job_toml")
+    if text is None:
+        return ["(the checkpoint records no job)"]
+    saved, now = _flat(loads_job(text).to_dict()), _flat(job.to_dict())
+    return [f"{k}: {saved.get(k)!r} in {ck.path}, {now.get(k)!r} in the job" for k in sorted(set(saved) | set(now))
+            if saved.get(k) != now.get(k)]
+
+
 def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float = FULL_CIRCLE, wall_contact=None,
-                    cone_contacts=None, domain=None, tolerance: float = 0.01, verbose: bool = False):
+                    cone_contacts=None, domain=None, tolerance: float = 0.01, verbose: bool = False, job=None,
+                    allow_job_differences: bool = False):
     """A chamber simulation continuing bit for bit from checkpoint ``path`` (any rank count): the walls are
     rebuilt from the file, the BC servos re-attached (their state restored from the file). A checkpoint
     taken during penetration also holds the penetrometer's walls: ``cone_contacts`` {wall name: ContactModel}
-    gives their contact models (code, not stored)."""
+    gives their contact models (code, not stored). ``sector`` [rad].
+
+    ``job``: the job this restart belongs to, compared key by key with the one recorded in the file; a
+    difference raises ValueError listing the keys unless ``allow_job_differences``. ``sigma_v``, ``sigma_h``
+    [Pa] are honoured: where they differ from the stresses the file's run was held at, the servos take the
+    given ones (with a warning: the continuation is then not the uninterrupted run). The file's run is its
+    recorded job's sigma_v / sigma_h when it has one (a plate's target may carry more: under gravity the base
+    adds the specimen's weight, kept), else the servo targets in the file."""
     ck = read_checkpoint(path)
+    if job is not None:
+        diff = job_differences(ck, job)
+        if diff and not allow_job_differences:
+            raise ValueError(f"restart from {path}: the job differs from the checkpoint's ({'; '.join(diff)}); "
+                             "refused (allow_job_differences=True to continue anyway)")
     walls = ck.make_walls(without_controllers=True)
     r_min = float(ck.particles["radius"].min())
     attach_to_walls(walls, bc, sigma_v, sigma_h, sector, 1e-4 * r_min / float(ck.settings["dt"]),
@@ -220,8 +318,33 @@ def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float
             area_fn = getattr(w.controller, "area_fn", None)
             w.controller = FixedWall(area_fn=area_fn) if area_fn is not None else FixedWall(
                 area=getattr(w.controller, "area", None))
+    asked = {w.name: w.controller.target_stress for w in walls
+             if w.controller is not None and hasattr(w.controller, "target_stress")}
+    text = ck.attrs.get("meta_job_toml")
+    saved = None
+    if text is not None:
+        b = loads_job(text).boundary
+        saved = {"v": b.sigma_v, "h": b.sigma_h}
     for w in walls:
         if cone_contacts and w.name in cone_contacts:
             w.contact = cone_contacts[w.name]
-    return restart(path, contact, walls=walls, wall_contact=wall_contact, domain=domain, verbose=verbose,
-                   strict=True)
+    sim = restart(path, contact, walls=walls, wall_contact=wall_contact, domain=domain, verbose=verbose,
+                  strict=True)
+    changed = []
+    for w in sim.walls:
+        if w.name not in asked:
+            continue
+        now = w.controller.target_stress
+        if saved is not None:
+            # the change asked relative to the recorded job's stress: a surcharge in the file stays
+            base = saved["v"] if w.name in ("bottom", "top") else saved["h"]
+            want = now if asked[w.name] == base else now + (asked[w.name] - base)
+        else:
+            want = asked[w.name]
+        if want != now:
+            changed.append(f"{w.name} {now / 1e3:.6g} -> {want / 1e3:.6g} kPa")
+            w.controller.target_stress = want
+    if changed:
+        warnings.warn(f"restart from {path}: servo targets changed as asked ({', '.join(changed)}): not the "
+                      "uninterrupted run", stacklevel=2)
+    return sim

@@ -20,19 +20,23 @@ import h5py
 import numpy as np
 
 from cone import SteadyState, steady_state
+from domain.watchdog import Watchdog
 
 from vcc.analysis import plots, ticino
 from vcc.analysis.fields import axisymmetric_fields
 from vcc.analysis.robertson import plot_charts, write_csv
 from vcc.analysis.shape import plot_histograms
-from vcc.chamber.job import loads_job
+from vcc.chamber.job import dumps_job, loads_job
 from vcc.chamber.checkpoints import JobCheckpoints, newest_checkpoint
 from vcc.chamber.penetrate import penetrate, penetrometer_from_job, penetrometer_walls
 from vcc.chamber.prepare import report_from_dict, restart_chamber, run_consolidation
 from vcc.chamber.results import classify_results, read_series, write_results
+from vcc.chamber.preflight import domain_of, preflight, write_json
+from vcc.engine.failure import write_state
 from vcc.engine.state import SNAPSHOT, fields_with
 from vcc.io import vtk
 from vcc.io.checkpoint import write_checkpoint
+from vcc.io.outputs import guarded_write
 from vcc.io.signals import install_signal_checkpoint
 
 
@@ -104,15 +108,56 @@ def correlation_for(job, rep) -> dict:
     return out
 
 
+class _Beating:
+    """A progress callable that also tells the watchdog that the run moves (on every rank)."""
+
+    def __init__(self, progress, dog):
+        self.progress, self.dog = progress, dog
+
+    def __call__(self, stage, *args):
+        self.dog.beat(stage)
+        if self.progress is not None:
+            self.progress(stage, *args)
+
+    def close(self):
+        if self.progress is not None and hasattr(self.progress, "close"):
+            self.progress.close()
+
+
 def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool = True,
-            pictures: bool = True, resume: bool = False) -> dict:
+            pictures: bool = True, resume: bool = False, lock: bool = True, watchdog: float | None = None) -> dict:
     """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0).
 
-    Checkpoints every ``run.checkpoint_every`` steps in every stage (vcc.chamber.checkpoints). ``resume``:
-    continue from the newest valid one in ``out_dir`` (on any rank count; the same bits as the
-    uninterrupted run); with none there, start from the beginning."""
+    Before any step: preflight (one job on all ranks, the folder writable with room, the run lock). Checkpoints
+    every ``run.checkpoint_every`` steps in every stage (vcc.chamber.checkpoints). ``resume``: continue from
+    the newest valid one in ``out_dir`` (on any rank count; the same bits as the uninterrupted run; the job
+    recorded in it must be this job); with none there, start from the beginning. After the penetration the
+    final checkpoint is written first, then the results, the pictures and the summary; a write that fails
+    (full disk, ...) is reported in ``summary['errors']`` and does not stop the others. ``watchdog`` [s]: no
+    progress on a rank for that long aborts every rank, naming the rank and the stage, after a per-rank
+    state dump <name>_stalled[.rankR].h5 when the simulation exists (None or 0: no watchdog)."""
+    domain = domain_of(domain)
+    held = preflight(job, out_dir, domain, lock=lock)
+    dog = None
+    holder = {}
+    if watchdog:
+        def dump(msg):
+            if "sim" in holder:
+                write_state(os.path.join(out_dir, f"{job.name}_stalled.h5"), holder["sim"], reason=msg)
+
+        dog = Watchdog(watchdog, on_stall=dump).start()
+        progress = _Beating(progress, dog)
+    try:
+        return _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder)
+    finally:
+        if dog is not None:
+            dog.stop()
+        if held is not None:
+            held.release()
+
+
+def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) -> dict:
     t0 = time.perf_counter()
-    os.makedirs(out_dir, exist_ok=True)
     checkpoints = JobCheckpoints(out_dir, job.name, job.run.checkpoint_every)
     ck_path, ck = newest_checkpoint(out_dir, job.name, verbose=verbose) if resume else (None, None)
     stage = ck.stage.get("stage") if ck is not None else None
@@ -127,17 +172,22 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
         cone_contacts = {w.name: w.contact for w in penetrometer_walls(pen, (0.0, 0.0, 0.0), job.contact_model())}
         sim = restart_chamber(ck_path, job.contact_model(), bd.bc, bd.sigma_v, bd.sigma_h, sector,
                               wall_contact=job.wall_contact_model(), cone_contacts=cone_contacts, domain=domain,
-                              tolerance=job.consolidation.stress_tolerance, verbose=verbose)
+                              tolerance=job.consolidation.stress_tolerance, verbose=verbose, job=job)
+        sim.checkpoint_meta = {"job_toml": dumps_job(job), "job_name": job.name, "stage": "penetration"}
         checkpoints.last = sim.step_count
         with open(os.path.join(out_dir, f"{job.name}_consolidation.json")) as fh:
             report = json.load(fh)
         rep = report_from_dict(report["consolidation"])
     else:
         sim, _, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress,
-                                                checkpoints=checkpoints, resume=(ck_path, ck) if ck else None)
+                                                checkpoints=checkpoints, resume=(ck_path, ck) if ck else None,
+                                                checked=True)
         if report["interrupted"]:
-            return {"interrupted": True, "stage": "consolidation", "checkpoint": report["checkpoint"]}
+            return {"job": job.name, "interrupted": True, "stage": report.get("stage", "consolidation"),
+                    "checkpoint": report["checkpoint"], "errors": list(report.get("errors", []))}
         _save_partial(sim, partial.format("consolidated"), _snapshot(sim), None)
+    holder["sim"] = sim
+    errors = list(report.get("errors", []))
     lead = sim.domain.rank == 0
     t_cons = time.perf_counter() - t0
     snapshots = {"consolidated": _load_partial(sim, partial.format("consolidated"))[0]}
@@ -174,7 +224,6 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
                        fields_done=fields_done)
     finally:
         flag.restore()
-    write_checkpoint(sim, final)
     snapshots["end"] = _snapshot(sim)
     if progress is not None and hasattr(progress, "close"):
         progress.close()
@@ -189,35 +238,92 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
                   "depth_from": q.depth_from, "depth_to": q.depth_to, "window": 2.0 * pen.diameter,
                   "drift": q.drift, "tip_contacts": float(np.mean(s["tip_contacts"][s["depth"] >= start])),
                   "sigma_v": float(rep.wall_stress.get("top", job.boundary.sigma_v)), "units": "Pa, m, %"}
+        g = steady_state(s["depth"], s["sleeve_friction_full_length"], window=2.0 * pen.diameter,
+                         start_depth=start)
+        # fs, Rf and the Robertson points are of the standard sleeve; fs_full_length is the mean shear over
+        # the whole frictional length in the sand, as the VCC studies plot it
+        steady.update(fs_full_length=g.mean, fs_full_length_sem=g.sem,
+                      sleeve_length_standard=pen.standard_sleeve_length, sleeve_length_frictional=pen.sleeve_length)
     except ValueError as exc:
         steady = {"error": str(exc)}
     corr = correlation_for(job, rep)
+    interrupted = bool(pr.interrupted)
+    depth_reached = float(s["depth"][-1]) if len(s["depth"]) else 0.0
     summary = {"job": job.name, "ranks": sim.domain.size, "particles": sim.n_global, "dt": sim.dt,
                "checksum": sim.checksum(), "consolidation": report["consolidation"],
-               "penetration": {"steps": pr.steps, "seconds": pr.seconds, "interrupted": pr.interrupted,
-                               "inertial_number": pr.inertial_number,
-                               "depth_reached": float(s["depth"][-1]) if len(s["depth"]) else 0.0},
+               "penetration": {"steps": pr.steps, "seconds": pr.seconds, "interrupted": interrupted,
+                               "inertial_number": pr.inertial_number, "depth_target": float(job.cone.depth),
+                               "depth_reached": depth_reached},
                "steady": steady, "correlation": corr, "seconds": {"generate_consolidate": t_cons,
                                                                  "total": time.perf_counter() - t0}}
+    if interrupted:
+        # the stage checkpoint the signal wrote is where --resume goes on from; the final one is written too
+        summary.update(interrupted=True, stage="penetration",
+                       checkpoint=checkpoints.written[-1] if checkpoints.written else final)
+    # the final checkpoint, then the results: a failed write (full disk) removes its temporary file, so the
+    # results get the same room, and the results file says truthfully whether the checkpoint exists
+    try:
+        write_checkpoint(sim, final)
+        summary["final_checkpoint"] = final
+    except OSError as exc:
+        errors.append(str(exc))
+        if interrupted and not checkpoints.written:
+            summary["checkpoint"] = f"NOT WRITTEN ({exc})"
+    results = os.path.join(out_dir, f"{job.name}_results.h5")
     if lead:
-        results = os.path.join(out_dir, f"{job.name}_results.h5")
-        write_results(results, job, consolidation=dict(report["consolidation"]), penetration=pr, steady=steady,
-                      correlation=corr, fields=pr.fields, snapshots=snapshots,
-                      meta={"ranks": sim.domain.size, "particles": sim.n_global, "checksum": summary["checksum"]})
-        summary["results"] = results
-        if pictures:
-            summary["pictures"] = make_pictures(results, out_dir)
+        meta = {"ranks": sim.domain.size, "particles": sim.n_global, "checksum": summary["checksum"],
+                "interrupted": int(interrupted),
+                "checkpoint": final if "final_checkpoint" in summary else "not written"}
+        try:
+            guarded_write(results, write_results, results, job, consolidation=dict(report["consolidation"]),
+                          penetration=pr, steady=steady, correlation=corr, fields=pr.fields, snapshots=snapshots,
+                          meta=meta)
+            summary["results"] = results
+        except OSError as exc:
+            errors.append(str(exc))
+        if pictures and "results" in summary:
+            try:
+                summary["pictures"] = make_pictures(results, out_dir)
+            except (OSError, RuntimeError) as exc:
+                errors.append(f"pictures: {exc}")
+        summary["errors"] = errors
         summary["seconds"]["total"] = time.perf_counter() - t0
-        with open(os.path.join(out_dir, f"{job.name}_summary.json"), "w") as fh:
-            json.dump(summary, fh, indent=1, default=float)
+        path = os.path.join(out_dir, f"{job.name}_summary.json")
+        try:
+            guarded_write(path, write_json, path, summary)
+        except OSError as exc:
+            errors.append(str(exc))
+    summary["errors"] = errors
     return summary
+
+
+def _snapshot_depth(label: str, series) -> float:
+    """The cone's depth [m] at a snapshot: 0 when consolidated, the label's depth, the last depth at the end."""
+    if label == "consolidated":
+        return 0.0
+    if label.startswith("depth_") and label.endswith("m"):
+        return float(label[len("depth_"):-1])
+    return float(series["depth"][-1]) if len(series["depth"]) else 0.0
+
+
+def zone_legend(job) -> dict:
+    """{zone index: 'zone k: r < R mm, x factor, d50 ... mm'} for the zone pictures."""
+    zones = job.multiscale_zones().zones
+    d50 = job.sand.distribution.d50
+    out = {}
+    inner = 0.0
+    for k, z in enumerate(zones):
+        out[k] = (f"zone {k}: r {inner * 1e3:.0f}-{z.outer_radius * 1e3:.0f} mm, x{z.factor:g}, "
+                  f"d50 {d50 * z.factor * 1e3:.2f} mm")
+        inner = z.outer_radius
+    return out
 
 
 def load_results(path: str) -> dict:
     """Everything make_pictures needs from a results file: job, series, steady, correlation, fields, particles."""
-    s = read_series(path)
+    s = read_series(path, allow_interrupted=True)
     out = {"job": loads_job(s.pop("job_toml")), "steady": s.pop("steady"), "consolidation": s.pop("consolidation"),
-           "series": s}
+           "interrupted": s.pop("interrupted"), "series": s}
     with h5py.File(path, "r") as f:
         pen = f["penetration"]
         out["correlation"] = dict(pen["correlation"].attrs) if "correlation" in pen else {}
@@ -240,6 +346,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     pen = penetrometer_from_job(job)
     out = []
     name = job.name
+    label = f"{name} (INTERRUPTED)" if r["interrupted"] else name
     s = r["series"]
     st = r["steady"]
     steady = None
@@ -251,7 +358,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
     p = os.path.join(out_dir, f"{name}_profile.png")
     plots.plot_profile(p, s["depth"], s["tip_resistance"], s["sleeve_friction"], steady=steady,
                        correlation=None if corr is None else {"Ticino chamber correlation": float(corr)},
-                       title=f"{name}: cone penetration", window=pen.diameter)
+                       title=f"{label}: cone penetration", window=pen.diameter)
     out.append(p)
     apex_z = float(s["apex_z"][-1]) if len(s["depth"]) else 0.0
     end = r["fields"].get("end")
@@ -271,14 +378,27 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
         vtk.write_particles_vtk(p, snap["x"], snap["radius"], zone=snap["zone"], psi=snap["psi"],
                                 mu_r=snap["mu_r"], rotation=rot, velocity=snap["v"])
         out.append(p)
+        # every snapshot (consolidated, at each field depth, the end) as a time series over the cone's depth
+        # [m]: ParaView plays the penetration back from <name>_penetration.pvd
+        entries = []
+        for k, (depth, lab) in enumerate(sorted((_snapshot_depth(lab, s), lab) for lab in snaps)):
+            sn = snaps[lab]
+            p = os.path.join(out_dir, f"{name}_particles_{k:03d}.vtp")
+            vtk.write_particles_vtk(p, sn["x"], sn["radius"], zone=sn["zone"], psi=sn["psi"], mu_r=sn["mu_r"],
+                                    rotation=np.linalg.norm(sn["rotation"], axis=1), velocity=sn["v"])
+            entries.append((depth, p))
+        p = os.path.join(out_dir, f"{name}_penetration.pvd")
+        vtk.write_pvd(p, entries)
+        out.append(p)
         cons = snaps.get("consolidated")
         if cons is not None:
             p = os.path.join(out_dir, f"{name}_specimen_zones.png")
-            plots.render_specimen_png(p, cons["x"], cons["radius"], cons["zone"], title=f"{name}: multi-scale zones")
+            plots.render_specimen_png(p, cons["x"], cons["radius"], cons["zone"], title=f"{label}: multi-scale zones",
+                                      categories=zone_legend(job), label="zone")
             out.append(p)
             p = os.path.join(out_dir, f"{name}_specimen_mu_r.png")
             plots.render_specimen_png(p, cons["x"], cons["radius"], cons["mu_r"],
-                                    title=f"{name}: rolling friction mu_r")
+                                    title=f"{label}: rolling friction mu_r", label="mu_r [-]")
             out.append(p)
             if np.any(cons["mu_r"] > 0):
                 p = os.path.join(out_dir, f"{name}_shape_histograms.png")
@@ -286,8 +406,8 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
                                 f"of the {len(cons['psi'])} grains")
                 out.append(p)
         p = os.path.join(out_dir, f"{name}_rotation_end.png")
-        plots.plot_specimen_slice(p, snap["x"], snap["radius"], rot,
-                                  title=f"{name}: particle rotation after penetration [rad]")
+        plots.plot_specimen_slice(p, snap["x"], snap["radius"], rot, label="accumulated rotation [rad]",
+                                  title=f"{label}: particle rotation after penetration")
         out.append(p)
     p = os.path.join(out_dir, f"{name}_cone.vtp")
     vtk.write_cone_vtk(p, pen, apex=(0.0, 0.0, apex_z), axis=(0.0, 0.0, 1.0), shaft_length=job.chamber.height)
@@ -299,7 +419,7 @@ def make_pictures(results_path: str, out_dir: str | None = None) -> list:
             print(f"vcc: no Robertson chart: {exc}")
         else:
             p = os.path.join(out_dir, f"{name}_robertson.png")
-            plot_charts(res, p, title=f"{name}: steady penetration")
+            plot_charts(res, p, title=f"{label}: steady penetration")
             write_csv(res, os.path.join(out_dir, f"{name}_robertson.csv"))
             out.append(p)
     return out

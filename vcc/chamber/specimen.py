@@ -144,6 +144,17 @@ def generation_contact(contact: ContactModel, friction_during: float, phase: str
     return contact
 
 
+class GenerationInterrupted(Exception):
+    """generate() stopped on request (a signal): ``sim`` holds the partial specimen, ``message`` where it
+    was, ``record`` the phase and counters at that safe point (what ``resume`` takes)."""
+
+    def __init__(self, sim, message: str, record: dict):
+        super().__init__(f"specimen generation interrupted during {message}")
+        self.sim = sim
+        self.message = str(self)
+        self.record = record
+
+
 def chamber_volume(spec: SpecimenSpec, walls) -> float:
     """Volume [m^3] enclosed by the plates and the lateral wall (sector fraction included)."""
     height = walls[1].point[2] - walls[0].point[2]
@@ -156,7 +167,8 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              min_growth: float = 1e-3, max_stall: int = 20, loosen: float = 0.06, strain_per_step: float = 2e-6, domain=None,
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
              rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
-             checkpoint=None, resume=None, settle_chunk: int = 500, gravity: float = 0.0) -> SpecimenResult:
+             checkpoint=None, resume=None, settle_chunk: int = 500, gravity: float = 0.0,
+             stop=None) -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
@@ -170,6 +182,9 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     record) with sim restarted from such a checkpoint with ``generation_contact(contact, friction_during,
     record["phase"])``: generation goes on from there, bit for bit. gravity: [m/s^2] along -z on the true
     masses (0: none), from the start, so that the specimen is made under its own weight.
+    stop: optional collective callable(sim) -> bool, asked at the same safe points after ``checkpoint``
+    (e.g. a signal flag agreed by all ranks); True raises GenerationInterrupted carrying the simulation and
+    the record there, so that the caller can write a checkpoint that ``resume`` goes on from.
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
@@ -181,8 +196,18 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     wc = contact.with_friction(friction_during).frictionless() if wall_contact is None else wall_contact
 
     def save(sim, state):
+        def record():
+            return {"phase": state[0], "counters": state[1], "total": total, "log": log}
+
         if checkpoint is not None:
-            checkpoint(sim, lambda: {"phase": state[0], "counters": state[1], "total": total, "log": log})
+            checkpoint(sim, record)
+        if stop is not None and stop(sim):
+            where = {"expand": lambda: f"radius expansion stage {state[1]['k']}, "
+                                       f"{state[1]['grown'] / total:.3f} of the final radii",
+                     "compress": lambda: "isotropic compression, at porosity "
+                                         f"{1.0 - solid / chamber_volume(spec, walls):.4f} (target {spec.porosity})",
+                     "settle": lambda: f"settling, {state[1]['done']} of {settle_steps} steps"}[state[0]]()
+            raise GenerationInterrupted(sim, where, record())
 
     if resume is None:
         # lay the grains out in a chamber stretched so that the target's solid volume gives porosity + loosen

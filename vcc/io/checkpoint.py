@@ -39,6 +39,7 @@ from __future__ import annotations
 
 import dataclasses
 import hashlib
+import io
 import json
 import math
 import os
@@ -57,6 +58,7 @@ from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.state import FIELDS as STATE_FIELDS
 from vcc.engine.state import RESTART, fields_with
 from vcc.engine.walls import RECORD_UNITS, WALL_KINDS, WallReading
+from vcc.io.outputs import write_error
 
 FORMAT = "vcc-checkpoint"
 VERSION = 1
@@ -99,6 +101,35 @@ def _digest(datasets: dict) -> str:
         a = np.ascontiguousarray(datasets[name])
         h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
         h.update(a.tobytes())
+    return h.hexdigest()
+
+
+# attributes left out of the state digest: the digests themselves and the completeness marker (set after)
+_UNHASHED_ATTRS = ("sha256", "sha256_state", "complete")
+
+
+def _attr_bytes(v) -> bytes:
+    if isinstance(v, bytes):
+        return b"s:" + v
+    if isinstance(v, str):
+        return b"s:" + v.encode()
+    a = np.asarray(v)
+    return f"{a.dtype.str}:{a.shape}:".encode() + a.tobytes()
+
+
+def state_digest(f) -> str:
+    """SHA-256 of everything a restart reads besides the datasets: every attribute of the file (step, time,
+    settings, contact and wall parameters, box, job, ...) and of each wall (position, normal, velocity, servo
+    state, last reading), with the datasets' digest. Written and checked on the open HDF5 file, so both sides
+    see the same types."""
+    h = hashlib.sha256()
+    for group in [f] + ([f["walls"][k] for k in sorted(f["walls"], key=int)] if "walls" in f else []):
+        h.update(f"[{group.name}]".encode())
+        for key in sorted(group.attrs):
+            if group.name == "/" and key in _UNHASHED_ATTRS:
+                continue
+            h.update(key.encode() + b"=" + _attr_bytes(group.attrs[key]) + b";")
+    h.update(_attr_bytes(f.attrs.get("sha256", "")))
     return h.hexdigest()
 
 
@@ -163,7 +194,7 @@ def write_checkpoint(sim, path: str, stage: dict | None = None) -> str:
         try:
             _write_file(sim, path, parts, stage)
         except Exception as exc:  # noqa: BLE001 - reported on every rank below
-            error = f"checkpoint {path} could not be written: {type(exc).__name__}: {exc}"
+            error = f"checkpoint {write_error(path, exc)} (the previous {os.path.basename(path)}, if any, is kept)"
     errors = [e for e in sim.domain.allgather(error) if e]
     if errors:
         raise OSError(errors[0])
@@ -185,9 +216,16 @@ def _write_file(sim, path: str, parts: list, stage: dict | None = None) -> None:
 
     tmp = path + ".tmp"
     try:
-        _write_tmp(sim, tmp, datasets, walls, len(order), len(keys), stage)
-        with open(tmp, "rb+") as fh:
+        # HDF5 is built in memory and written with plain file I/O: the HDF5 library, meeting a full disk
+        # while it flushes its metadata, can crash the process (a segmentation fault, measured on a 600 kB
+        # tmpfs); a plain write fails with ENOSPC, which write_checkpoint turns into a message
+        buf = io.BytesIO()
+        _write_tmp(sim, buf, datasets, walls, len(order), len(keys), stage)
+        with open(tmp, "wb") as fh:
+            fh.write(buf.getbuffer())
+            fh.flush()
             os.fsync(fh.fileno())
+        del buf
         os.replace(tmp, path)
     except BaseException:
         if os.path.exists(tmp):
@@ -235,8 +273,11 @@ def _write_tmp(sim, tmp: str, datasets: dict, walls: list, n_particles: int, n_p
         if stage is not None:
             text = _json(stage)
             f.create_dataset("stage", data=text)
-            a["stage_sha256"] = hashlib.sha256(text.encode()).hexdigest()
+            a["stage_sha256"] = hashlib.sha256(text.encode()).hexdigest()   # under the state digest below
+        for key, value in (getattr(sim, "checkpoint_meta", None) or {}).items():
+            a[f"meta_{key}"] = value            # e.g. the job as TOML: a restart compares it with its job
         a["sha256"] = _digest(datasets)
+        a["sha256_state"] = state_digest(f)
         f.flush()
         a["complete"] = 1          # last: a file without it was never finished
         f.flush()
@@ -366,6 +407,8 @@ def _read_open(path: str, f) -> Checkpoint:
     digest = _digest(datasets)
     if "sha256" not in a or _attr_str(a["sha256"]) != digest:
         raise _refuse(path, "the data do not match the stored SHA-256 (corrupt)")
+    if "sha256_state" in a and _attr_str(a["sha256_state"]) != state_digest(f):
+        raise _refuse(path, "the walls, servo state or run attributes do not match the stored SHA-256 (corrupt)")
     gid = datasets["particles/gid"]
     if n and not np.all(np.diff(gid) > 0):
         raise _refuse(path, "particles are not ordered by unique global id")

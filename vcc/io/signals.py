@@ -61,13 +61,15 @@ class SignalFlag:
 
 def install_signal_checkpoint(sim, path: str | None = None, signals=None) -> SignalFlag:
     """On SIGTERM/SIGINT set a flag (sim.checkpoint_signal) that a CheckpointSchedule turns into a checkpoint
-    at ``path`` (None: the schedule's path) on every rank, followed by CheckpointInterrupt. Main thread only."""
+    at ``path`` (None: the schedule's path) on every rank, followed by CheckpointInterrupt. Main thread only.
+    ``sim`` None: the flag only (a stage that makes its simulation later, e.g. specimen generation, polls it)."""
     if signals is None:
         signals = DEFAULT_SIGNALS
     flag = SignalFlag(None if path is None else os.fspath(path))
     for sig in signals:
         flag._previous[sig] = signal.signal(sig, flag)
-    sim.checkpoint_signal = flag
+    if sim is not None:
+        sim.checkpoint_signal = flag
     return flag
 
 

@@ -112,9 +112,10 @@ class ShaftWall(Wall):
 
 def penetrometer_walls(pen: Penetrometer, apex, velocity, tip_contact, sleeve_contact, shaft_contact,
                        axis=(0.0, 0.0, 1.0)) -> list:
-    """[tip, sleeve (if pen.sleeve_length > 0), shaft] walls of ``pen`` with its apex at ``apex`` [m], axis from
-    the apex into the body, all moving at ``velocity`` (3-vector [m/s]), with their contact models. Every
-    number (radius, half angle, spans) is the Penetrometer's."""
+    """[tip, sleeve (if pen.sleeve_length > 0), sleeve_upper (the frictional length beyond the standard sleeve,
+    if any), shaft] walls of ``pen`` with its apex at ``apex`` [m], axis from the apex into the body, all moving
+    at ``velocity`` (3-vector [m/s]), with their contact models (the upper sleeve: the sleeve's). Every number
+    (radius, half angle, spans) is the Penetrometer's."""
     sp = pen.spans()
     vel = tuple(velocity)
     walls = [ConeTipWall(name="cone_tip", point=tuple(apex), axis=tuple(axis), half_angle=pen.half_angle,
@@ -122,6 +123,9 @@ def penetrometer_walls(pen: Penetrometer, apex, velocity, tip_contact, sleeve_co
     if pen.sleeve_length > 0:
         walls.append(ShaftWall(name="cone_sleeve", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
                                span=sp["sleeve"], velocity=vel, contact=sleeve_contact))
+    if "sleeve_upper" in sp:
+        walls.append(ShaftWall(name="cone_sleeve_upper", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
+                               span=sp["sleeve_upper"], velocity=vel, contact=sleeve_contact))
     walls.append(ShaftWall(name="cone_shaft", point=tuple(apex), axis=tuple(axis), radius=pen.radius,
                            span=sp["shaft"], velocity=vel, contact=shaft_contact))
     return walls
