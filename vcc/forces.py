@@ -18,6 +18,7 @@ import math
 import numpy as np
 from numba import njit
 
+from .contact import layout as L
 from .contact.core import contact_force, elastic_energy
 
 FIXED_POINT_BITS = 50
@@ -32,94 +33,258 @@ def _to_fixed(value, inv_q):
     return np.int64(value * inv_q)
 
 
-@njit(cache=True, error_model="numpy")
-def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, gid, n_local, ghost_owner,
-                p, ht, hr, dt, f_int, t_int, inv_q):
-    """Evaluate every candidate pair (ordered gid[pair_p] < gid[pair_q], the canonical orientation that makes
-    a pair's force bitwise the same on every rank holding it) in the range [k0, k1) of the list; return
-    (touching pairs, bad).
+# The pair kernel works in chunks of candidate pairs, in four loops per chunk, so that the contact law runs
+# as SIMD over contacts:
+#   1. test: which candidates touch; their list indices are compacted without a data-dependent branch (the
+#      touching pattern is random, ~30 % of branches mispredicted: this loop alone took 0.8 ms of 3.5);
+#   2. gather: the inputs of each touching pair into one row per quantity of a scratch buffer;
+#   3. compute: geometry, contact_force and the fixed-point conversion over the buffer rows. It has only
+#      unit-stride loads and stores of buffers, so LLVM vectorizes it (4 contacts per AVX2 instruction);
+#      IEEE division and sqrt are exact in SIMD as in scalar code and nothing is contracted, so every pair
+#      is bitwise the result of the scalar code;
+#   4. scatter: history back into the list, integer sums into the particles.
+# Buffer rows are _CS = _CH + 8 doubles apart: a power-of-two stride put all rows of one column in the
+# same L1 set (2 KiB apart) and the kernel ran 2x slower.
+_CH = 64
+assert L.SIZE == 12   # pair_forces unpacks the parameter vector into a tuple of this length
+_CS = _CH + 8
+# gathered rows
+(_DX, _DY, _DZ, _RI, _RJ, _VX, _VY, _VZ, _WIX, _WIY, _WIZ, _WJX, _WJY, _WJZ, _MI, _MJ, _MUR,
+ _E0, _E1, _E2, _H0, _H1, _H2, _QI, _QTI, _QJ, _QTJ) = range(27)
+_NG = 27
+_NO = 7    # float output rows: history (6) and the range flags
 
-    inv_q[i] is the inverse force quantum of owned particle i [1/N]; bad is -1, or the row of a particle with
-    a contact force beyond the fixed-point range (a runaway).
-    """
-    # The pair geometry is written out here rather than in a shared inline helper (vcc.fields repeats it, and
-    # tests/test_fields.py checks the two agree): factored into a tuple-returning njit(inline="always")
-    # function the benchmark ran 27 % slower (4.68 M -> 3.43 M particle-steps/s, same checksum, 2026-12-14).
-    n_contacts = 0
-    bad = -1
-    for k in range(k0, k1):
-        i = pair_p[k]   # the neighbour build orders each pair: gid[i] < gid[j]
-        j = pair_q[k]
-        dx = (x[j, 0] - x[i, 0]) + (shift[j, 0] - shift[i, 0])
-        dy = (x[j, 1] - x[i, 1]) + (shift[j, 1] - shift[i, 1])
-        dz = (x[j, 2] - x[i, 2]) + (shift[j, 2] - shift[i, 2])
-        ri = radius[i]
-        rj = radius[j]
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _pair_chunk(nc, g, o, fo, p, dt):
+    """Compute loop: contacts [0, nc) of the gathered rows g into history/flags o and fixed-point fo.
+
+    p: the contact parameters as a tuple of L.SIZE floats."""
+    for c in range(nc):
+        dx = g[_DX * _CS + c]
+        dy = g[_DY * _CS + c]
+        dz = g[_DZ * _CS + c]
+        ri = g[_RI * _CS + c]
+        rj = g[_RJ * _CS + c]
         rsum = ri + rj
         d2 = dx * dx + dy * dy + dz * dz
-        if d2 >= rsum * rsum:
-            ht[k, 0] = 0.0
-            ht[k, 1] = 0.0
-            ht[k, 2] = 0.0
-            hr[k, 0] = 0.0
-            hr[k, 1] = 0.0
-            hr[k, 2] = 0.0
-            continue
-        n_contacts += 1
         dist = math.sqrt(d2)
         inv = 1.0 / dist
         nx = dx * inv
         ny = dy * inv
         nz = dz * inv
         overlap = rsum - dist
+        wix = g[_WIX * _CS + c]
+        wiy = g[_WIY * _CS + c]
+        wiz = g[_WIZ * _CS + c]
+        wjx = g[_WJX * _CS + c]
+        wjy = g[_WJY * _CS + c]
+        wjz = g[_WJZ * _CS + c]
         # contact-point velocity of j relative to i: (v_j - v_i) - (r_i w_i + r_j w_j) x n
-        sx = ri * w[i, 0] + rj * w[j, 0]
-        sy = ri * w[i, 1] + rj * w[j, 1]
-        sz = ri * w[i, 2] + rj * w[j, 2]
-        vx = v[j, 0] - v[i, 0] - (sy * nz - sz * ny)
-        vy = v[j, 1] - v[i, 1] - (sz * nx - sx * nz)
-        vz = v[j, 2] - v[i, 2] - (sx * ny - sy * nx)
-        m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
-        mur = min(mu_r[i], mu_r[j])
+        sx = ri * wix + rj * wjx
+        sy = ri * wiy + rj * wjy
+        sz = ri * wiz + rj * wjz
+        vx = g[_VX * _CS + c] - (sy * nz - sz * ny)
+        vy = g[_VY * _CS + c] - (sz * nx - sx * nz)
+        vz = g[_VZ * _CS + c] - (sx * ny - sy * nx)
+        mi = g[_MI * _CS + c]
+        mj = g[_MJ * _CS + c]
+        m_eff = mi * mj / (mi + mj)
         fx, fy, fz, mx, my, mz, fn, kn, ex, ey, ez, hx, hy, hz = contact_force(
-            p, ht[k, 0], ht[k, 1], ht[k, 2], hr[k, 0], hr[k, 1], hr[k, 2], nx, ny, nz, overlap, vx, vy, vz,
-            w[i, 0] - w[j, 0], w[i, 1] - w[j, 1], w[i, 2] - w[j, 2], ri, rj, m_eff, mur, dt)
-        ht[k, 0] = ex
-        ht[k, 1] = ey
-        ht[k, 2] = ez
-        hr[k, 0] = hx
-        hr[k, 1] = hy
-        hr[k, 2] = hz
+            p, g[_E0 * _CS + c], g[_E1 * _CS + c], g[_E2 * _CS + c], g[_H0 * _CS + c], g[_H1 * _CS + c],
+            g[_H2 * _CS + c], nx, ny, nz, overlap, vx, vy, vz,
+            wix - wjx, wiy - wjy, wiz - wjz, ri, rj, m_eff, g[_MUR * _CS + c], dt)
+        o[0 * _CS + c] = ex
+        o[1 * _CS + c] = ey
+        o[2 * _CS + c] = ez
+        o[3 * _CS + c] = hx
+        o[4 * _CS + c] = hy
+        o[5 * _CS + c] = hz
         # n x F: lever-arm direction of both torques
         cx = ny * fz - nz * fy
         cy = nz * fx - nx * fz
         cz = nx * fy - ny * fx
-        ti = i if i < n_local else ghost_owner[i - n_local]
-        tj = j if j < n_local else ghost_owner[j - n_local]
-        if ti >= 0:
-            qi = inv_q[ti]
-            if not (abs(fx * qi) < _LIMIT and abs(fy * qi) < _LIMIT and abs(fz * qi) < _LIMIT):
-                bad = ti
-                continue
-            qti = qi / ri
-            f_int[ti, 0] += _to_fixed(fx, qi)
-            f_int[ti, 1] += _to_fixed(fy, qi)
-            f_int[ti, 2] += _to_fixed(fz, qi)
-            t_int[ti, 0] += _to_fixed(ri * cx + mx, qti)
-            t_int[ti, 1] += _to_fixed(ri * cy + my, qti)
-            t_int[ti, 2] += _to_fixed(ri * cz + mz, qti)
-        if tj >= 0:
-            qj = inv_q[tj]
-            if not (abs(fx * qj) < _LIMIT and abs(fy * qj) < _LIMIT and abs(fz * qj) < _LIMIT):
-                bad = tj
-                continue
-            qtj = qj / rj
-            f_int[tj, 0] -= _to_fixed(fx, qj)
-            f_int[tj, 1] -= _to_fixed(fy, qj)
-            f_int[tj, 2] -= _to_fixed(fz, qj)
-            t_int[tj, 0] += _to_fixed(rj * cx - mx, qtj)
-            t_int[tj, 1] += _to_fixed(rj * cy - my, qtj)
-            t_int[tj, 2] += _to_fixed(rj * cz - mz, qtj)
+        qi = g[_QI * _CS + c]      # 0 for a partner whose sums another rank keeps
+        qj = g[_QJ * _CS + c]
+        qti = g[_QTI * _CS + c]
+        qtj = g[_QTJ * _CS + c]
+        ai = fx * qi
+        bi = fy * qi
+        ci = fz * qi
+        aj = fx * qj
+        bj = fy * qj
+        cj = fz * qj
+        ok_i = abs(ai) < _LIMIT and abs(bi) < _LIMIT and abs(ci) < _LIMIT
+        ok_j = abs(aj) < _LIMIT and abs(bj) < _LIMIT and abs(cj) < _LIMIT
+        o[6 * _CS + c] = (1.0 if ok_i else 0.0) + (2.0 if ok_j else 0.0)
+        fo[0 * _CS + c] = _to_fixed(fx, qi)
+        fo[1 * _CS + c] = _to_fixed(fy, qi)
+        fo[2 * _CS + c] = _to_fixed(fz, qi)
+        fo[3 * _CS + c] = _to_fixed(ri * cx + mx, qti)
+        fo[4 * _CS + c] = _to_fixed(ri * cy + my, qti)
+        fo[5 * _CS + c] = _to_fixed(ri * cz + mz, qti)
+        fo[6 * _CS + c] = _to_fixed(fx, qj)
+        fo[7 * _CS + c] = _to_fixed(fy, qj)
+        fo[8 * _CS + c] = _to_fixed(fz, qj)
+        fo[9 * _CS + c] = _to_fixed(rj * cx - mx, qtj)
+        fo[10 * _CS + c] = _to_fixed(rj * cy - my, qtj)
+        fo[11 * _CS + c] = _to_fixed(rj * cz - mz, qtj)
+
+
+@njit(cache=True, error_model="numpy")
+def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow, p, ht, hr, dt, f_int, t_int,
+                inv_q, inv_qt, shifted):
+    """Evaluate every candidate pair (ordered gid[pair_p] < gid[pair_q], the canonical orientation that makes
+    a pair's force bitwise the same on every rank holding it) in the range [k0, k1) of the list; return
+    (touching pairs, bad).
+
+    trow[r] is the owned row that keeps the sums of particle row r (itself when owned, the imaged row for a
+    periodic ghost of this rank, -1 for another rank's particle). inv_q[t] is the inverse force quantum of
+    owned particle t [1/N] and inv_qt[t] = inv_q[t] / radius[t] its inverse torque quantum [1/(N m)]. shifted:
+    whether the range holds ghosts (False for the pairs among owned particles, whose shift is zero, so
+    (x_j - x_i) + 0 is skipped; bitwise the same). bad is -1, or the row of a particle with a contact force
+    beyond the fixed-point range (a runaway).
+    """
+    # The pair geometry is written out rather than in a shared inline helper (vcc.fields repeats it, and
+    # tests/test_fields.py checks the two agree): factored into a tuple-returning njit(inline="always")
+    # function the benchmark ran 27 % slower (4.68 M -> 3.43 M particle-steps/s, same checksum, 2026-12-14).
+    # the parameters as a tuple: scalars LLVM keeps in registers (loads from an array it must assume the
+    # buffer stores may overwrite, which stops the vectorizer)
+    pt = (p[0], p[1], p[2], p[3], p[4], p[5], p[6], p[7], p[8], p[9], p[10], p[11])
+    # The compute loop is if-converted, so every branch of the law runs on every contact unless its condition
+    # is a compile-time constant: specialised copies for linear springs without critical-damping ratios
+    # (the benchmark and the VCC jobs), one per stiffness mode and rolling on/off, save 2 divisions and 3
+    # square roots per contact (the divider is what bounds the loop). Their tuples hold the same values.
+    spec = 0
+    if p[L.LAW] == L.LAW_LINEAR and p[L.BETA_N] == 0.0 and p[L.BETA_T] == 0.0 and \
+            (p[L.STIFF_MODE] == 0.0 or p[L.STIFF_MODE] == 1.0):
+        spec = 1 + (1 if p[L.STIFF_MODE] == 1.0 else 0) + (2 if p[L.ROLLING] != 0.0 else 0)
+    # Row indices are cast to unsigned: numba then omits the negative-index wraparound on each of the ~40
+    # array accesses per contact (12 % of the kernel's time).
+    g = np.empty(_NG * _CS)
+    o = np.empty(_NO * _CS)
+    fo = np.empty(12 * _CS, np.int64)
+    kk = np.empty(_CH, np.int64)
+    kz = np.empty(_CH, np.int64)
+    n_contacts = 0
+    bad = -1
+    for c0 in range(k0, k1, _CH):
+        c1 = min(c0 + _CH, k1)
+        # 1. test and compact
+        nc = 0
+        nz = 0
+        for k in range(c0, c1):
+            i = np.uint64(pair_p[k])
+            j = np.uint64(pair_q[k])
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            if shifted:
+                dx += shift[j, 0] - shift[i, 0]
+                dy += shift[j, 1] - shift[i, 1]
+                dz += shift[j, 2] - shift[i, 2]
+            rsum = radius[i] + radius[j]
+            touch = dx * dx + dy * dy + dz * dz < rsum * rsum
+            kk[nc] = k
+            kz[nz] = k
+            nc += 1 if touch else 0
+            nz += 0 if touch else 1
+        # a pair that has come apart forgets its history
+        for m in range(nz):
+            kq = np.uint64(kz[m])
+            ht[kq, 0] = 0.0
+            ht[kq, 1] = 0.0
+            ht[kq, 2] = 0.0
+            hr[kq, 0] = 0.0
+            hr[kq, 1] = 0.0
+            hr[kq, 2] = 0.0
+        # 2. gather
+        for c in range(nc):
+            kq = np.uint64(kk[c])
+            i = np.uint64(pair_p[kq])
+            j = np.uint64(pair_q[kq])
+            dx = x[j, 0] - x[i, 0]
+            dy = x[j, 1] - x[i, 1]
+            dz = x[j, 2] - x[i, 2]
+            if shifted:
+                dx += shift[j, 0] - shift[i, 0]
+                dy += shift[j, 1] - shift[i, 1]
+                dz += shift[j, 2] - shift[i, 2]
+            g[_DX * _CS + c] = dx
+            g[_DY * _CS + c] = dy
+            g[_DZ * _CS + c] = dz
+            g[_RI * _CS + c] = radius[i]
+            g[_RJ * _CS + c] = radius[j]
+            g[_VX * _CS + c] = v[j, 0] - v[i, 0]
+            g[_VY * _CS + c] = v[j, 1] - v[i, 1]
+            g[_VZ * _CS + c] = v[j, 2] - v[i, 2]
+            g[_WIX * _CS + c] = w[i, 0]
+            g[_WIY * _CS + c] = w[i, 1]
+            g[_WIZ * _CS + c] = w[i, 2]
+            g[_WJX * _CS + c] = w[j, 0]
+            g[_WJY * _CS + c] = w[j, 1]
+            g[_WJZ * _CS + c] = w[j, 2]
+            g[_MI * _CS + c] = mass[i]
+            g[_MJ * _CS + c] = mass[j]
+            g[_MUR * _CS + c] = min(mu_r[i], mu_r[j])
+            g[_E0 * _CS + c] = ht[kq, 0]
+            g[_E1 * _CS + c] = ht[kq, 1]
+            g[_E2 * _CS + c] = ht[kq, 2]
+            g[_H0 * _CS + c] = hr[kq, 0]
+            g[_H1 * _CS + c] = hr[kq, 1]
+            g[_H2 * _CS + c] = hr[kq, 2]
+            ti = trow[i]
+            tj = trow[j]
+            g[_QI * _CS + c] = inv_q[np.uint64(ti)] if ti >= 0 else 0.0
+            g[_QTI * _CS + c] = inv_qt[np.uint64(ti)] if ti >= 0 else 0.0
+            g[_QJ * _CS + c] = inv_q[np.uint64(tj)] if tj >= 0 else 0.0
+            g[_QTJ * _CS + c] = inv_qt[np.uint64(tj)] if tj >= 0 else 0.0
+        # 3. compute
+        if spec == 1:
+            _pair_chunk(nc, g, o, fo, (0.0, p[1], p[2], 0.0, p[4], p[5], p[6], 0.0, 0.0, 0.0, p[10], p[11]), dt)
+        elif spec == 2:
+            _pair_chunk(nc, g, o, fo, (0.0, p[1], p[2], 1.0, p[4], p[5], p[6], 0.0, 0.0, 0.0, p[10], p[11]), dt)
+        elif spec == 3:
+            _pair_chunk(nc, g, o, fo, (0.0, p[1], p[2], 0.0, p[4], p[5], p[6], 0.0, 0.0, 1.0, p[10], p[11]), dt)
+        elif spec == 4:
+            _pair_chunk(nc, g, o, fo, (0.0, p[1], p[2], 1.0, p[4], p[5], p[6], 0.0, 0.0, 1.0, p[10], p[11]), dt)
+        else:
+            _pair_chunk(nc, g, o, fo, pt, dt)
+        # 4. scatter
+        for c in range(nc):
+            kq = np.uint64(kk[c])
+            ht[kq, 0] = o[0 * _CS + c]
+            ht[kq, 1] = o[1 * _CS + c]
+            ht[kq, 2] = o[2 * _CS + c]
+            hr[kq, 0] = o[3 * _CS + c]
+            hr[kq, 1] = o[4 * _CS + c]
+            hr[kq, 2] = o[5 * _CS + c]
+            ok = o[6 * _CS + c]
+            ti = trow[np.uint64(pair_p[kq])]
+            tj = trow[np.uint64(pair_q[kq])]
+            if ti >= 0:
+                ui = np.uint64(ti)
+                if not (ok == 1.0 or ok == 3.0):
+                    bad = ti
+                    continue
+                f_int[ui, 0] += fo[0 * _CS + c]
+                f_int[ui, 1] += fo[1 * _CS + c]
+                f_int[ui, 2] += fo[2 * _CS + c]
+                t_int[ui, 0] += fo[3 * _CS + c]
+                t_int[ui, 1] += fo[4 * _CS + c]
+                t_int[ui, 2] += fo[5 * _CS + c]
+            if tj >= 0:
+                uj = np.uint64(tj)
+                if ok < 2.0:
+                    bad = tj
+                    continue
+                f_int[uj, 0] -= fo[6 * _CS + c]
+                f_int[uj, 1] -= fo[7 * _CS + c]
+                f_int[uj, 2] -= fo[8 * _CS + c]
+                t_int[uj, 0] += fo[9 * _CS + c]
+                t_int[uj, 1] += fo[10 * _CS + c]
+                t_int[uj, 2] += fo[11 * _CS + c]
+        n_contacts += nc
     return n_contacts, bad
 
 

@@ -110,6 +110,8 @@ class Simulation:
         self._size_dependent(float(r_all.min()), float(r_all.max()))
         self.n_global = n
         self.inv_q = np.zeros(0)
+        self.inv_qt = np.zeros(0)
+        self.trow = np.zeros(0, np.int64)
         # time step
         m_min = float((mass * settings.density_scale).min())
         i_min = float((inertia * settings.density_scale).min())
@@ -225,7 +227,7 @@ class Simulation:
             ratio = (inv_q / self.inv_q)[:, None]
             s.f_int[: s.n_local] = np.rint(s.f_int[: s.n_local] * ratio).astype(np.int64)
             s.t_int[: s.n_local] = np.rint(s.t_int[: s.n_local] * ratio).astype(np.int64)
-            self.inv_q = inv_q
+            self._set_quanta(inv_q)
         self._size_dependent(self.r_min, self.r_max)
 
     def _size_dependent(self, r_min: float, r_max: float) -> None:
@@ -312,11 +314,20 @@ class Simulation:
         self.pair_p, self.pair_q, self.ht, self.hr, self.n_pairs = pp, pq, ht, hr, count
         if wrap_positions:
             s.x0[: s.n_local] = s.x[: s.n_local]
-        self.inv_q = 2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local])
+        self._set_quanta(2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local]))
+        # the row that keeps the sums of each particle row: itself, the imaged row, or -1 (another rank's)
+        self.trow = np.concatenate([np.arange(s.n_local, dtype=np.int64), ghost_owner[: s.n_ghost]])
         self.rebuilds += 0 if first else 1
         t3 = time.perf_counter()
         self.phase_seconds["halo"] += t2 - t1
         self.phase_seconds["neighbor"] += (t1 - t0) + (t3 - t2)
+
+    def _set_quanta(self, inv_q: np.ndarray) -> None:
+        """Inverse force quanta [1/N] of the owned particles, and their inverse torque quanta [1/(N m)]
+        (inv_q / radius, divided once here instead of once per contact)."""
+        n = self.state.n_local
+        self.inv_q = inv_q
+        self.inv_qt = inv_q / self.state.radius[:n]
 
     def checkpoint(self, path: str) -> str:
         """Write a restartable HDF5 checkpoint (collective); see vcc.checkpoint."""
@@ -363,16 +374,17 @@ class Simulation:
         t0 = time.perf_counter()
         s.f_int[:n] = 0
         s.t_int[:n] = 0
-        args = (s.x, s.shift, s.v, s.w, s.radius, s.mass, s.mu_r, s.gid, n, self.domain.ghost_owner, self.params,
-                self.ht, self.hr, dt, s.f_int, s.t_int, self.inv_q)
-        split = self.n_owned_pairs if overlap_halo else 0
-        nc, bad = pair_forces(self.pair_p, self.pair_q, 0, split, *args) if split else (0, -1)
+        args = (s.x, s.shift, s.v, s.w, s.radius, s.mass, s.mu_r, self.trow, self.params,
+                self.ht, self.hr, dt, s.f_int, s.t_int, self.inv_q, self.inv_qt)
+        # the pairs among owned particles come first (zero shifts): evaluated while the halo is in flight
+        split = self.n_owned_pairs
+        nc, bad = pair_forces(self.pair_p, self.pair_q, 0, split, *args, False)
         if overlap_halo:
             th = time.perf_counter()
             self.domain.finish_refresh(s)
             self.phase_seconds["halo"] += time.perf_counter() - th
             t0 += time.perf_counter() - th
-        nc2, bad2 = pair_forces(self.pair_p, self.pair_q, split, self.n_pairs, *args)
+        nc2, bad2 = pair_forces(self.pair_p, self.pair_q, split, self.n_pairs, *args, True)
         self.n_contacts = nc + nc2
         bad = bad if bad >= 0 else bad2
         t1 = time.perf_counter()
