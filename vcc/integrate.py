@@ -7,6 +7,10 @@
 
 F_d is PFC local damping, -alpha |F_k| sign(v_k) per degree of freedom (force including gravity).
 Rotation: ROT_FREE / ROT_RESISTED integrate w; ROT_FIXED keeps w = 0 (inhibited rotation, the earlier VCC).
+
+The loops run over flat views of the (n, 3) arrays (index 3 i + d): with the constant stride LLVM vectorizes
+them (numba's 2-D indexing hides the row length), and each loop writes one array so its alias checks stay
+few. SIMD division is IEEE-exact as scalar division: the results are bitwise those of the scalar loops.
 """
 import math
 
@@ -17,7 +21,7 @@ ROT_RESISTED = 1
 ROT_FIXED = 2
 
 
-@njit(cache=True, error_model="numpy")
+@njit(cache=True, error_model="numpy", inline="always")
 def _damped(f, vel, alpha):
     if alpha == 0.0 or vel == 0.0:
         return f
@@ -30,25 +34,29 @@ def kick(n, v, w, f_int, t_int, inv_q, radius, mass, inertia, half_dt, alpha, gx
 
     Particle i's force quantum is 1/inv_q[i] [N] and its torque quantum radius[i]/inv_q[i] [N m].
     """
+    vf = v.reshape(v.size)
+    wf = w.reshape(w.size)
+    ff = f_int.reshape(f_int.size)
+    tf = t_int.reshape(t_int.size)
     for i in range(n):
         m = mass[i]
         qf = 1.0 / inv_q[i]
-        qt = qf * radius[i]
-        fx = f_int[i, 0] * qf + m * gx
-        fy = f_int[i, 1] * qf + m * gy
-        fz = f_int[i, 2] * qf + m * gz
-        v[i, 0] += half_dt * _damped(fx, v[i, 0], alpha) / m
-        v[i, 1] += half_dt * _damped(fy, v[i, 1], alpha) / m
-        v[i, 2] += half_dt * _damped(fz, v[i, 2], alpha) / m
-        if rotation_fixed:
-            w[i, 0] = 0.0
-            w[i, 1] = 0.0
-            w[i, 2] = 0.0
-        else:
+        fx = ff[3 * i] * qf + m * gx
+        fy = ff[3 * i + 1] * qf + m * gy
+        fz = ff[3 * i + 2] * qf + m * gz
+        vf[3 * i] += half_dt * _damped(fx, vf[3 * i], alpha) / m
+        vf[3 * i + 1] += half_dt * _damped(fy, vf[3 * i + 1], alpha) / m
+        vf[3 * i + 2] += half_dt * _damped(fz, vf[3 * i + 2], alpha) / m
+    if rotation_fixed:
+        for i in range(3 * n):
+            wf[i] = 0.0
+    else:
+        for i in range(n):
+            qt = 1.0 / inv_q[i] * radius[i]
             inv_i = half_dt / inertia[i]
-            w[i, 0] += _damped(t_int[i, 0] * qt, w[i, 0], alpha) * inv_i
-            w[i, 1] += _damped(t_int[i, 1] * qt, w[i, 1], alpha) * inv_i
-            w[i, 2] += _damped(t_int[i, 2] * qt, w[i, 2], alpha) * inv_i
+            wf[3 * i] += _damped(tf[3 * i] * qt, wf[3 * i], alpha) * inv_i
+            wf[3 * i + 1] += _damped(tf[3 * i + 1] * qt, wf[3 * i + 1], alpha) * inv_i
+            wf[3 * i + 2] += _damped(tf[3 * i + 2] * qt, wf[3 * i + 2], alpha) * inv_i
 
 
 @njit(cache=True, error_model="numpy")
@@ -57,29 +65,38 @@ def drift(n, x, v, x0, dt, v_limit, w, rotation):
 
     A particle is bad when its position or velocity is not finite or its speed exceeds v_limit [m/s].
     """
-    disp2 = 0.0
-    bad = -1
+    xf = x.reshape(x.size)
+    vf = v.reshape(v.size)
+    rf = rotation.reshape(rotation.size)
+    wf = w.reshape(w.size)
+    x0f = x0.reshape(x0.size)
+    for k in range(3 * n):
+        xf[k] += dt * vf[k]
+    for k in range(3 * n):
+        rf[k] += dt * wf[k]
+    # counted in SIMD; the first bad row is looked for only when there is one
     v2_limit = v_limit * v_limit
+    n_bad = 0
     for i in range(n):
-        vx = v[i, 0]
-        vy = v[i, 1]
-        vz = v[i, 2]
+        vx = vf[3 * i]
+        vy = vf[3 * i + 1]
+        vz = vf[3 * i + 2]
         v2 = vx * vx + vy * vy + vz * vz
-        if not (v2 <= v2_limit):   # catches NaN too
-            if bad < 0:
+        n_bad += 0 if v2 <= v2_limit else 1   # catches NaN too
+    bad = -1
+    if n_bad:
+        for i in range(n):
+            v2 = vf[3 * i] * vf[3 * i] + vf[3 * i + 1] * vf[3 * i + 1] + vf[3 * i + 2] * vf[3 * i + 2]
+            if not (v2 <= v2_limit):
                 bad = i
-        x[i, 0] += dt * vx
-        x[i, 1] += dt * vy
-        x[i, 2] += dt * vz
-        rotation[i, 0] += dt * w[i, 0]
-        rotation[i, 1] += dt * w[i, 1]
-        rotation[i, 2] += dt * w[i, 2]
-        dx = x[i, 0] - x0[i, 0]
-        dy = x[i, 1] - x0[i, 1]
-        dz = x[i, 2] - x0[i, 2]
+                break
+    disp2 = 0.0
+    for i in range(n):
+        dx = xf[3 * i] - x0f[3 * i]
+        dy = xf[3 * i + 1] - x0f[3 * i + 1]
+        dz = xf[3 * i + 2] - x0f[3 * i + 2]
         d2 = dx * dx + dy * dy + dz * dz
-        if d2 > disp2:
-            disp2 = d2
+        disp2 = d2 if d2 > disp2 else disp2
     if not math.isfinite(disp2) and bad < 0:
         bad = 0
     return disp2, bad
