@@ -89,7 +89,15 @@ def _rss_bytes(field: str = "VmRSS") -> int:
 
 
 def _reset_peak_rss() -> None:
-    """Reset VmHWM to the current resident set (Linux >= 4.0); without it the peak so far stays."""
+    """Reset VmHWM to the current resident set (Linux >= 4.0); without it the peak so far stays.
+
+    Free heap memory is first handed back to the system (glibc malloc_trim): memory the run reuses from
+    earlier work in the same process (a test session) would otherwise not count, and could even read 0."""
+    try:
+        import ctypes
+        ctypes.CDLL("libc.so.6").malloc_trim(0)
+    except (OSError, AttributeError):
+        pass
     try:
         with open("/proc/self/clear_refs", "w") as f:
             f.write("5")

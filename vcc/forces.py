@@ -166,6 +166,8 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
     fo = np.empty(12 * _CS, np.int64)
     kk = np.empty(_CH, np.int64)
     kz = np.empty(_CH, np.int64)
+    ti_a = np.empty(_CH, np.int64)
+    tj_a = np.empty(_CH, np.int64)
     n_contacts = 0
     bad = -1
     for c0 in range(k0, k1, _CH):
@@ -235,6 +237,8 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
             g[_H2 * _CS + c] = hr[kq, 2]
             ti = trow[i]
             tj = trow[j]
+            ti_a[c] = ti
+            tj_a[c] = tj
             g[_QI * _CS + c] = inv_q[np.uint64(ti)] if ti >= 0 else 0.0
             g[_QTI * _CS + c] = inv_qt[np.uint64(ti)] if ti >= 0 else 0.0
             g[_QJ * _CS + c] = inv_q[np.uint64(tj)] if tj >= 0 else 0.0
@@ -260,8 +264,8 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
             hr[kq, 1] = o[4 * _CS + c]
             hr[kq, 2] = o[5 * _CS + c]
             ok = o[6 * _CS + c]
-            ti = trow[np.uint64(pair_p[kq])]
-            tj = trow[np.uint64(pair_q[kq])]
+            ti = ti_a[c]
+            tj = tj_a[c]
             if ti >= 0:
                 ui = np.uint64(ti)
                 if not (ok == 1.0 or ok == 3.0):

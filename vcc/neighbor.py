@@ -55,8 +55,12 @@ def build_pairs(x, shift, radius, gid, cls, class_rmax, n_local, n_total, ghost_
             hc *= 1.26  # coarser cells are still correct, they only hold more particles
         h[c] = hc
         offset[c + 1] = offset[c] + nc
-    cell_of = np.empty(n_total, np.int64)
-    cell_count = np.zeros(offset[n_cls] + 1, np.int64)
+    # counting sort of the particles by cell, in int32 and without a second copy of the cell starts (the
+    # build is the peak of memory at a rebuild): counts go to start[cell + 2]; after the prefix sum
+    # start[cell + 1] is where cell begins and advances while it is filled, so that afterwards cell holds
+    # items[start[cell]:start[cell + 1]], in increasing row order as before
+    cell_of = np.empty(n_total, np.int32)
+    cell_start = np.zeros(offset[n_cls] + 2, np.int32)
     for i in range(n_total):
         c = cls[i]
         ix = int((pos[i, 0] - lo[0]) / h[c])
@@ -64,14 +68,14 @@ def build_pairs(x, shift, radius, gid, cls, class_rmax, n_local, n_total, ghost_
         iz = int((pos[i, 2] - lo[2]) / h[c])
         cell = offset[c] + (iz * dims[c, 1] + iy) * dims[c, 0] + ix
         cell_of[i] = cell
-        cell_count[cell + 1] += 1
-    cell_start = np.cumsum(cell_count)
-    fill = cell_start.copy()
-    items = np.empty(n_total, np.int64)
+        cell_start[cell + 2] += 1
+    for c in range(2, cell_start.shape[0]):
+        cell_start[c] += cell_start[c - 1]
+    items = np.empty(n_total, np.int32)
     for i in range(n_total):
-        items[fill[cell_of[i]]] = i
-        fill[cell_of[i]] += 1
-
+        slot = cell_start[cell_of[i] + 1]
+        items[slot] = i
+        cell_start[cell_of[i] + 1] = slot + 1
     n_pairs = 0
     for i in range(n_total):
         a = cls[i]
@@ -115,6 +119,113 @@ def build_pairs(x, shift, radius, gid, cls, class_rmax, n_local, n_total, ghost_
                                         pair_q[n_pairs] = i
                                 n_pairs += 1
     return n_pairs
+
+
+@njit(cache=True, error_model="numpy")
+def owned_first(pair_p, pair_q, n_pairs, n_local):
+    """Reorder the list in place, stably, so the pairs among owned particles come first (they can be evaluated
+    while the halo is in flight); return their number. Only the pairs with a ghost are copied aside."""
+    n_ghostly = 0
+    for k in range(n_pairs):
+        if pair_p[k] >= n_local or pair_q[k] >= n_local:
+            n_ghostly += 1
+    gp = np.empty(n_ghostly, pair_p.dtype)
+    gq = np.empty(n_ghostly, pair_q.dtype)
+    m = 0
+    g = 0
+    for k in range(n_pairs):
+        a = pair_p[k]
+        b = pair_q[k]
+        if a >= n_local or b >= n_local:
+            gp[g] = a
+            gq[g] = b
+            g += 1
+        else:
+            pair_p[m] = a
+            pair_q[m] = b
+            m += 1
+    for k in range(n_ghostly):
+        pair_p[m + k] = gp[k]
+        pair_q[m + k] = gq[k]
+    return m
+
+
+@njit(cache=True, error_model="numpy", inline="always")
+def _has_bits(value):
+    # any bit set, -0.0 included: a history of signed zero is carried as it is
+    return value != 0.0 or math.copysign(1.0, value) < 0.0
+
+
+@njit(cache=True, error_model="numpy")
+def contact_history(pair_p, pair_q, n_pairs, gid, ht, hr):
+    """(keys, ht, hr) of the pairs whose history is not all zero, sorted by key: the contacts a rebuild must
+    carry over.
+
+    A pair without history would start from zero anyway; leaving it out (~30 % of the candidate pairs in a
+    dense packing) shrinks what a rebuild holds twice and what migrates between ranks. Sorted here, while the
+    new list does not exist yet, so that carry_history needs no sort of its own at the peak of memory.
+    """
+    m = 0
+    for k in range(n_pairs):
+        if (_has_bits(ht[k, 0]) or _has_bits(ht[k, 1]) or _has_bits(ht[k, 2]) or _has_bits(hr[k, 0])
+                or _has_bits(hr[k, 1]) or _has_bits(hr[k, 2])):
+            m += 1
+    keys = np.empty(m, np.int64)
+    rows = np.empty(m, np.int64)
+    m = 0
+    for k in range(n_pairs):
+        if (_has_bits(ht[k, 0]) or _has_bits(ht[k, 1]) or _has_bits(ht[k, 2]) or _has_bits(hr[k, 0])
+                or _has_bits(hr[k, 1]) or _has_bits(hr[k, 2])):
+            a = gid[pair_p[k]]
+            b = gid[pair_q[k]]
+            if a > b:
+                a, b = b, a
+            keys[m] = (a << 32) | b
+            rows[m] = k
+            m += 1
+    order = np.argsort(keys)
+    out_k = np.empty(m, np.int64)
+    out_t = np.empty((m, 3))
+    out_r = np.empty((m, 3))
+    for s in range(m):
+        k = rows[order[s]]
+        out_k[s] = keys[order[s]]
+        for d in range(3):
+            out_t[s, d] = ht[k, d]
+            out_r[s, d] = hr[k, d]
+    return out_k, out_t, out_r
+
+
+@njit(cache=True, error_model="numpy")
+def carry_history(old_keys, old_ht, old_hr, pair_p, pair_q, n_pairs, gid, new_ht, new_hr):
+    """transfer_history onto the list (pair_p, pair_q), its keys made on the fly rather than stored; old keys
+    already sorted (contact_history) are used as they are."""
+    n_old = old_keys.shape[0]
+    ordered = True
+    for s in range(1, n_old):
+        if old_keys[s] < old_keys[s - 1]:
+            ordered = False
+            break
+    if not ordered:   # history that migrated between ranks or came from a checkpoint
+        order = np.argsort(old_keys)
+        old_keys = old_keys[order]
+        old_ht = old_ht[order]
+        old_hr = old_hr[order]
+    for k in range(n_pairs):
+        a = gid[pair_p[k]]
+        b = gid[pair_q[k]]
+        if a > b:
+            a, b = b, a
+        key = (a << 32) | b
+        s = np.searchsorted(old_keys, key)
+        if s < n_old and old_keys[s] == key:
+            for d in range(3):
+                new_ht[k, d] = old_ht[s, d]
+                new_hr[k, d] = old_hr[s, d]
+        else:
+            for d in range(3):
+                new_ht[k, d] = 0.0
+                new_hr[k, d] = 0.0
 
 
 @njit(cache=True, error_model="numpy")

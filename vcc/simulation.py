@@ -15,7 +15,7 @@ from .contact import ContactModel
 from .errors import SimulationError
 from .forces import FIXED_POINT_BITS, WALL_FIXED_POINT_BITS, contact_counts, pair_energy, pair_forces, wall_forces
 from .integrate import ROT_FIXED, ROT_FREE, ROT_RESISTED, bad_particles, drift, kick
-from .neighbor import build_pairs, pair_keys, spatial_order, transfer_history
+from .neighbor import build_pairs, carry_history, contact_history, owned_first, spatial_order
 from .particles import Particles
 from .state import ParticleState, sphere_mass_inertia
 from .walls import Wall, WallReading
@@ -110,8 +110,7 @@ class Simulation:
         self._size_dependent(float(r_all.min()), float(r_all.max()))
         self.n_global = n
         self.inv_q = np.zeros(0)
-        self.inv_qt = np.zeros(0)
-        self.trow = np.zeros(0, np.int64)
+        self.trow = np.zeros(0, np.int32)
         # time step
         m_min = float((mass * settings.density_scale).min())
         i_min = float((inertia * settings.density_scale).min())
@@ -279,7 +278,9 @@ class Simulation:
         s = self.state
         t0 = time.perf_counter()
         if history is None:
-            history = (pair_keys(self.pair_p, self.pair_q, self.n_pairs, s.gid), self.ht, self.hr)
+            # only the pairs in contact carry history: the rest start from zero in any case
+            history = contact_history(self.pair_p, self.pair_q, self.n_pairs, s.gid, self.ht, self.hr)
+        self.ht = self.hr = None   # peak memory is at rebuilds: drop what is no longer needed as early as possible
         # rows are permuted for memory locality: address particles by global id (sim.ordered), not by row
         if self.settings.sort_every and s.n_local >= self.settings.sort_min_particles \
                 and (first or self.rebuilds % self.settings.sort_every == 0):
@@ -292,7 +293,10 @@ class Simulation:
         t2 = time.perf_counter()
         cls_all = size_classes_of(s.radius[: s.n_total], self.r_min, self.settings.class_ratio,
                                   len(self.class_rmax))
-        cap = max(len(self.pair_p), 8 * s.n_local + 64)
+        # capacity: the last count and a margin (the first build guesses 8 per particle); too small only
+        # costs a second build, never a pair
+        cap = int(1.1 * self.n_pairs) + 1024 if self.n_pairs else 8 * s.n_local + 64
+        self.pair_p = self.pair_q = None
         while True:
             pp = np.empty(cap, np.int32)
             pq = np.empty(cap, np.int32)
@@ -301,22 +305,21 @@ class Simulation:
             if count <= cap:
                 break
             cap = int(count * 1.15) + 64   # grow and build again: no pair is dropped
+        if cap > int(1.3 * count) + 2048:   # the first guess: keep a margin, return the rest
+            keep = int(1.1 * count) + 1024
+            pp, pq = pp[:keep].copy(), pq[:keep].copy()
         # pairs among owned particles first: they can be evaluated while the halo is in flight
-        ghostly = (pp[:count] >= s.n_local) | (pq[:count] >= s.n_local)
-        order = np.argsort(ghostly, kind="stable")
-        pp[:count] = pp[:count][order]
-        pq[:count] = pq[:count][order]
-        self.n_owned_pairs = int(count - ghostly.sum())
-        new_keys = pair_keys(pp, pq, count, s.gid)
+        self.n_owned_pairs = owned_first(pp, pq, count, s.n_local)
         ht = np.empty((count, 3))
         hr = np.empty((count, 3))
-        transfer_history(old_keys, old_ht, old_hr, new_keys, ht, hr)
+        carry_history(old_keys, old_ht, old_hr, pp, pq, count, s.gid, ht, hr)
+        del history, old_keys, old_ht, old_hr
         self.pair_p, self.pair_q, self.ht, self.hr, self.n_pairs = pp, pq, ht, hr, count
         if wrap_positions:
             s.x0[: s.n_local] = s.x[: s.n_local]
-        self._set_quanta(2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local]))
         # the row that keeps the sums of each particle row: itself, the imaged row, or -1 (another rank's)
-        self.trow = np.concatenate([np.arange(s.n_local, dtype=np.int64), ghost_owner[: s.n_ghost]])
+        self.trow = np.concatenate([np.arange(s.n_local, dtype=np.int32), ghost_owner[: s.n_ghost].astype(np.int32)])
+        self._set_quanta(2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local]))
         self.rebuilds += 0 if first else 1
         t3 = time.perf_counter()
         self.phase_seconds["halo"] += t2 - t1
@@ -325,9 +328,8 @@ class Simulation:
     def _set_quanta(self, inv_q: np.ndarray) -> None:
         """Inverse force quanta [1/N] of the owned particles, and their inverse torque quanta [1/(N m)]
         (inv_q / radius, divided once here instead of once per contact)."""
-        n = self.state.n_local
         self.inv_q = inv_q
-        self.inv_qt = inv_q / self.state.radius[:n]
+        self.inv_qt = inv_q / self.state.radius[: self.state.n_local]
 
     def checkpoint(self, path: str) -> str:
         """Write a restartable HDF5 checkpoint (collective); see vcc.checkpoint."""
@@ -350,18 +352,28 @@ class Simulation:
 
     def _check_initial_overlap(self) -> None:
         s = self.state
-        p, q = self.pair_p[: self.n_pairs], self.pair_q[: self.n_pairs]
-        d = (s.x[q] - s.x[p]) + (s.shift[q] - s.shift[p])
-        dist = np.sqrt((d * d).sum(axis=1))
-        ratio = (s.radius[p] + s.radius[q] - dist) / np.minimum(s.radius[p], s.radius[q])
-        bad = np.flatnonzero(ratio > self.settings.max_initial_overlap)
+        # in slices of the list: whole-list temporaries (n_pairs x 3 each) were the peak of memory at start
+        n_bad, worst, worst_k = 0, -np.inf, -1
+        step = 1 << 16
+        for k0 in range(0, self.n_pairs, step):
+            p = self.pair_p[k0: min(k0 + step, self.n_pairs)]
+            q = self.pair_q[k0: min(k0 + step, self.n_pairs)]
+            d = (s.x[q] - s.x[p]) + (s.shift[q] - s.shift[p])
+            dist = np.sqrt((d * d).sum(axis=1))
+            ratio = (s.radius[p] + s.radius[q] - dist) / np.minimum(s.radius[p], s.radius[q])
+            bad = ratio > self.settings.max_initial_overlap
+            if bad.any():
+                n_bad += int(bad.sum())
+                k = int(np.argmax(np.where(bad, ratio, -np.inf)))
+                if ratio[k] > worst:
+                    worst, worst_k = float(ratio[k]), k0 + k
         msg = None
-        if len(bad):
-            k = bad[np.argmax(ratio[bad])]
+        if n_bad:
+            gi, gj = s.gid[self.pair_p[worst_k]], s.gid[self.pair_q[worst_k]]
             msg = (
-                f"initial overlap of particles {s.gid[p[k]]} and {s.gid[q[k]]} is {ratio[k]:.3g} x the smaller "
+                f"initial overlap of particles {gi} and {gj} is {worst:.3g} x the smaller "
                 f"radius, which is not allowed: RunSettings.max_initial_overlap = "
-                f"{self.settings.max_initial_overlap} ({len(bad)} pair(s) exceed it on this rank)")
+                f"{self.settings.max_initial_overlap} ({n_bad} pair(s) exceed it on this rank)")
         msgs = [m for m in self.domain.allgather(msg) if m]
         if msgs:
             raise ValueError(msgs[0])
