@@ -33,16 +33,18 @@ def _to_fixed(value, inv_q):
     return np.int64(value * inv_q)
 
 
-# The pair kernel works in chunks of candidate pairs, in four loops per chunk, so that the contact law runs
+# The pair kernel works in chunks of candidate pairs, in three loops per chunk, so that the contact law runs
 # as SIMD over contacts:
-#   1. test: which candidates touch; their list indices are compacted without a data-dependent branch (the
-#      touching pattern is random, ~30 % of branches mispredicted: this loop alone took 0.8 ms of 3.5);
-#   2. gather: the inputs of each touching pair into one row per quantity of a scratch buffer;
-#   3. compute: geometry, contact_force and the fixed-point conversion over the buffer rows. It has only
+#   1. test and gather: the inputs of every candidate go to the next free column of a scratch buffer (one
+#      row per quantity), which advances only when the pair touches: compaction without a data-dependent
+#      branch (the touching pattern is random; a branch on it mispredicted ~30 % of the time, and a
+#      separate test loop followed by a gather of the touching pairs was ~10-30 % slower: it loads the
+#      pair's rows twice);
+#   2. compute: geometry, contact_force and the fixed-point conversion over the buffer rows. It has only
 #      unit-stride loads and stores of buffers, so LLVM vectorizes it (4 contacts per AVX2 instruction);
 #      IEEE division and sqrt are exact in SIMD as in scalar code and nothing is contracted, so every pair
 #      is bitwise the result of the scalar code;
-#   4. scatter: history back into the list, integer sums into the particles.
+#   3. scatter: history back into the list, integer sums into the particles.
 # Buffer rows are _CS = _CH + 8 doubles apart: a power-of-two stride put all rows of one column in the
 # same L1 set (2 KiB apart) and the kernel ran 2x slower.
 _CH = 64
@@ -172,7 +174,7 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
     bad = -1
     for c0 in range(k0, k1, _CH):
         c1 = min(c0 + _CH, k1)
-        # 1. test and compact
+        # 1. test and gather (a pair that does not touch is overwritten by the next)
         nc = 0
         nz = 0
         for k in range(c0, c1):
@@ -185,38 +187,17 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
                 dx += shift[j, 0] - shift[i, 0]
                 dy += shift[j, 1] - shift[i, 1]
                 dz += shift[j, 2] - shift[i, 2]
-            rsum = radius[i] + radius[j]
+            ri = radius[i]
+            rj = radius[j]
+            rsum = ri + rj
             touch = dx * dx + dy * dy + dz * dz < rsum * rsum
-            kk[nc] = k
-            kz[nz] = k
-            nc += 1 if touch else 0
-            nz += 0 if touch else 1
-        # a pair that has come apart forgets its history
-        for m in range(nz):
-            kq = np.uint64(kz[m])
-            ht[kq, 0] = 0.0
-            ht[kq, 1] = 0.0
-            ht[kq, 2] = 0.0
-            hr[kq, 0] = 0.0
-            hr[kq, 1] = 0.0
-            hr[kq, 2] = 0.0
-        # 2. gather
-        for c in range(nc):
-            kq = np.uint64(kk[c])
-            i = np.uint64(pair_p[kq])
-            j = np.uint64(pair_q[kq])
-            dx = x[j, 0] - x[i, 0]
-            dy = x[j, 1] - x[i, 1]
-            dz = x[j, 2] - x[i, 2]
-            if shifted:
-                dx += shift[j, 0] - shift[i, 0]
-                dy += shift[j, 1] - shift[i, 1]
-                dz += shift[j, 2] - shift[i, 2]
+            c = nc
+            kq = np.uint64(k)
             g[_DX * _CS + c] = dx
             g[_DY * _CS + c] = dy
             g[_DZ * _CS + c] = dz
-            g[_RI * _CS + c] = radius[i]
-            g[_RJ * _CS + c] = radius[j]
+            g[_RI * _CS + c] = ri
+            g[_RJ * _CS + c] = rj
             g[_VX * _CS + c] = v[j, 0] - v[i, 0]
             g[_VY * _CS + c] = v[j, 1] - v[i, 1]
             g[_VZ * _CS + c] = v[j, 2] - v[i, 2]
@@ -243,7 +224,19 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
             g[_QTI * _CS + c] = inv_qt[np.uint64(ti)] if ti >= 0 else 0.0
             g[_QJ * _CS + c] = inv_q[np.uint64(tj)] if tj >= 0 else 0.0
             g[_QTJ * _CS + c] = inv_qt[np.uint64(tj)] if tj >= 0 else 0.0
-        # 3. compute
+            kk[nc] = k
+            kz[nz] = k
+            nc += 1 if touch else 0
+            nz += 0 if touch else 1
+        for m in range(nz):
+            kq = np.uint64(kz[m])
+            ht[kq, 0] = 0.0
+            ht[kq, 1] = 0.0
+            ht[kq, 2] = 0.0
+            hr[kq, 0] = 0.0
+            hr[kq, 1] = 0.0
+            hr[kq, 2] = 0.0
+        # 2. compute
         if spec == 1:
             _pair_chunk(nc, g, o, fo, (0.0, p[1], p[2], 0.0, p[4], p[5], p[6], 0.0, 0.0, 0.0, p[10], p[11]), dt)
         elif spec == 2:
@@ -254,7 +247,7 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
             _pair_chunk(nc, g, o, fo, (0.0, p[1], p[2], 1.0, p[4], p[5], p[6], 0.0, 0.0, 1.0, p[10], p[11]), dt)
         else:
             _pair_chunk(nc, g, o, fo, pt, dt)
-        # 4. scatter
+        # 3. scatter
         for c in range(nc):
             kq = np.uint64(kk[c])
             ht[kq, 0] = o[0 * _CS + c]
