@@ -157,7 +157,7 @@ class MPIDomain:
 
         interaction_range = 2 r_max + skin [m] (the global one). No subdomain thickness is required: ghosts go
         straight to every rank within reach and migration is all-to-all (domain.plan's module doc;
-        tests/test_mpi.py runs boxes thinner than their grains bit for bit). Subdomains thinner than their
+        tests/domain/test_mpi.py runs boxes thinner than their grains bit for bit). Subdomains thinner than their
         local halo range (domain.plan.halo_requirement) are counted in ``thin_subdomains`` and reported;
         with ``strict_halo`` they are refused, naming the largest rank count that has none.
         """

@@ -4,14 +4,14 @@ the whole decomposition of P virtual ranks in one process.
 ``MPIDomain`` uses ``ghost_sends`` and ``halo_requirement`` for its own ranks; ``plan_decomposition`` runs the
 same RCB (``build_rcb`` with identity reductions) and the same ghost selection for every virtual rank, so the
 ghost counts and halo bytes it reports are the ones ``MPIDomain`` would build for the same particles
-(``tests/test_scaleout.py`` checks them against ``MPIDomain`` on 2 and 4 ranks).
+(``tests/domain/test_scaleout.py`` checks them against ``MPIDomain`` on 2 and 4 ranks).
 
 The local halo range. Rank q imports as ghosts every particle j (of any rank) within r_j + r_max(q) + skin
 of its box, r_max(q) its largest owned radius, and keeps them until the next neighbour rebuild, which the
 engine triggers as soon as any particle has moved skin/2. Correctness needs no minimum box thickness: each
 ghost is sent straight from its owner to every rank within that reach (no relay through face neighbours),
 the owner's particle is inside its own box at the rebuild so it is nearer its own boundary than any other
-box, migration is all-to-all, and the pair list is fixed until the next rebuild. (tests/test_mpi.py runs a
+box, migration is all-to-all, and the pair list is fixed until the next rebuild. (tests/domain/test_mpi.py runs a
 box thinner than one of its grains bit for bit.) What thickness buys is a bounded halo: a box at least
 
     t(q) = r_max(q) + R_meet(q) + skin + skin / 2

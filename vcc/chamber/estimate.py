@@ -55,7 +55,7 @@ DEFAULT_RATE = 4.0e6             # particle-steps / s / core (vcc bench, 1 rank)
 BYTES_PER_PARTICLE = 1.0e3       # [B] (vcc bench bytes_per_particle)
 BASE_BYTES_PER_RANK = 160e6      # [B] interpreter + numpy + compiled kernels (measured RSS)
 CONSOLIDATION_CROSSINGS = 100.0  # wave crossings of max(D, H) to consolidate (an estimate)
-# the defaults of vcc.chamber.specimen.generate that set its step count (tests/test_config.py keeps them equal)
+# the defaults of vcc.chamber.specimen.generate that set its step count (tests/chamber/test_config.py keeps them equal)
 GENERATION = {"steps_per_stage": 50, "settle_steps": 3000, "loosen": 0.06, "strain_per_step": 2e-6}
 EXPANSION_STAGES = 200           # radius-expansion stages (an estimate)
 LONG_JOB_SECONDS = 86400.0       # a job longer than this on the given ranks gets a warning

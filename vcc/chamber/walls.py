@@ -20,7 +20,7 @@ Caveat (engine geometry): a ring touches the grains whose *centre* lies in its s
 Where neighbouring servo rings drift to different radii (a loose packing under BC1/BC4 can take an hourglass
 shape), a grain whose centre crosses a ring boundary meets the step at once, with an overlap of the whole
 radius difference. Dense packings keep the rings within about a micrometre of each other
-(tests/test_servo.py).
+(tests/lab/test_servo.py).
 """
 from __future__ import annotations
 

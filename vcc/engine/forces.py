@@ -148,7 +148,7 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
     beyond the fixed-point range (a runaway).
     """
     # The pair geometry is written out rather than in a shared inline helper (vcc.analysis.fields repeats it, and
-    # tests/test_fields.py checks the two agree): factored into a tuple-returning njit(inline="always")
+    # tests/analysis/test_fields.py checks the two agree): factored into a tuple-returning njit(inline="always")
     # function the benchmark ran 27 % slower (4.68 M -> 3.43 M particle-steps/s, same checksum, 2026-12-14).
     # the parameters as a tuple: scalars LLVM keeps in registers (loads from an array it must assume the
     # buffer stores may overwrite, which stops the vectorizer)

@@ -1,6 +1,6 @@
 """The schema tables of jobs/README.md, rendered from the job schemas (vcc.chamber.job, vcc.element.job).
 
-``python -m vcc.tools.docs`` rewrites the tables in place between their markers; ``tests/test_config.py`` fails
+``python -m vcc.tools.docs`` rewrites the tables in place between their markers; ``tests/chamber/test_config.py`` fails
 when the file's tables differ from what this renders (so the README cannot drift from the code).
 """
 from __future__ import annotations

@@ -2,7 +2,7 @@
 
 Their numbers come from the one penetrometer geometry, cone.Penetrometer (:func:`cone_tip_of`,
 :func:`shaft_of`); the contact kernel's cone branch (vcc.engine.forces.wall_geometry) reads them from the
-packed row, and tests/test_cone.py checks its distances against Penetrometer.surface_distance.
+packed row, and tests/cone/test_cone.py checks its distances against Penetrometer.surface_distance.
 """
 from __future__ import annotations
 

@@ -16,7 +16,7 @@ import scaling
 from vcc.chamber import job as C
 from vcc.chamber import estimate as E
 
-REPO = Path(__file__).resolve().parents[1]
+from harness import REPO  # noqa: E402
 JOBS = REPO / "jobs"
 SHIPPED = sorted(p for p in JOBS.glob("*.toml") if not p.stem.startswith("triaxial_"))   # chamber jobs
 ENEL = [f"enel_ismes_{bc}_{s}" for bc in ("bc1", "bc3") for s in (122, 212, 313)]

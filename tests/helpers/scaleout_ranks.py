@@ -1,7 +1,7 @@
 """The real MPIDomain's ghosts, halo bytes and candidate pairs on a sampled small chamber (launched by
-tests/test_scaleout.py under mpiexec -n P; one setup and one halo build, no step).
+tests/domain/test_scaleout.py under mpiexec -n P; one setup and one halo build, no step).
 
-    mpiexec -n P python tests/scaleout_ranks.py --out result.json
+    mpiexec -n P python tests/helpers/scaleout_ranks.py --out result.json
 """
 import argparse
 import json

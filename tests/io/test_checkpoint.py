@@ -1,7 +1,7 @@
 """Checkpoint and restart: a restart continues bit for bit like the uninterrupted run, on any rank count;
 a signal writes a checkpoint; damaged or foreign files are refused.
 
-The run is the sheared slab of tests/mpi_oracle.py (periodic ghosts, migration, wall and rolling history).
+The run is the sheared slab of tests/helpers/mpi_oracle.py (periodic ghosts, migration, wall and rolling history).
 Anything MPI runs through mpiexec (the one beside this Python) in a subprocess with a timeout.
 """
 import dataclasses
@@ -18,14 +18,13 @@ import h5py
 import numpy as np
 import pytest
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
-JOB = HERE / "checkpoint_job.py"
-PACKING = HERE.parents[1] / "shared" / "bench" / "pack20k.npz"
+from harness import ENV, HELPERS, PACK20K as PACKING, mpiexec  # noqa: E402
+
+JOB = HELPERS / "checkpoint_job.py"
+NEEDS_SHARED = [PACKING]
 STEPS = 3000
 HALF = 1500
 
-pytestmark = pytest.mark.skipif(not PACKING.exists(), reason="needs ../shared/bench")
 
 
 # ------------------------------------------------------------------------------------------ helpers
@@ -64,19 +63,11 @@ def summary(sim) -> dict:
     return out
 
 
-def mpiexec() -> str:
-    local = Path(sys.executable).parent / "mpiexec"
-    return str(local) if local.exists() else (shutil.which("mpiexec") or "mpiexec")
-
-
 def job_cmd(ranks: int, *args):
     cmd = [sys.executable, str(JOB), *map(str, args)]
     if ranks > 1:
         cmd = [mpiexec(), "--oversubscribe", "-n", str(ranks)] + cmd
     return cmd
-
-
-ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
 
 
 def job(ranks: int, *args, timeout: float = 300) -> subprocess.CompletedProcess:

@@ -25,7 +25,7 @@ from vcc.cli.triaxial import main
 
 P0 = 1e5
 TINY = TriaxialSpec(n_particles=200, inertial_number=1e-3, axial_strain_max=0.01, n_records=10, hold_steps=500)
-# the physics check's sample (shared with tests/test_calibrate.py: same preparation, cached in-process)
+# the physics check's sample (shared with tests/element/test_calibrate.py: same preparation, cached in-process)
 SERIES_SPEC = TriaxialSpec(n_particles=600, inertial_number=1e-3, axial_strain_max=0.05, n_records=50)
 
 

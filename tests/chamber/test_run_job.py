@@ -9,9 +9,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_mpi import mpiexec
+from harness import DATA, mpiexec
 
-TINY = Path(__file__).resolve().parent / "data" / "tiny_chamber.toml"
+TINY = DATA / "tiny_chamber.toml"
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
 
 

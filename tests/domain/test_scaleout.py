@@ -8,16 +8,15 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from test_mpi import mpiexec   # the same mpiexec discovery as the oracle tests
+from harness import HELPERS, REPO, mpiexec
 
-HERE = Path(__file__).resolve().parent
 
 
 def _real(ranks: int, tmp_path: Path) -> dict:
     import os
     out = tmp_path / f"ranks_{ranks}.json"
     env = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
-    cmd = [mpiexec(), "--oversubscribe", "-n", str(ranks), sys.executable, str(HERE / "scaleout_ranks.py"),
+    cmd = [mpiexec(), "--oversubscribe", "-n", str(ranks), sys.executable, str(HELPERS / "scaleout_ranks.py"),
            "--out", str(out)]
     proc = subprocess.run(cmd, capture_output=True, text=True, timeout=600, env=env)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -98,8 +97,8 @@ def test_vcc_check_ranks_prints_the_simulated_decomposition(capsys):
 def test_single_scale_job_keeps_the_lab_rd_without_multiscaling():
     from vcc.chamber import estimate
     from vcc.chamber.job import LAB_RD, load_job
-    job = load_job(HERE.parent / "jobs" / "enel_ismes_bc1_122_single_scale.toml")
-    multi = load_job(HERE.parent / "jobs" / "enel_ismes_bc1_122.toml")
+    job = load_job(REPO / "jobs" / "enel_ismes_bc1_122_single_scale.toml")
+    multi = load_job(REPO / "jobs" / "enel_ismes_bc1_122.toml")
     est = estimate.estimate(job)
     assert job.zones.factors == (25,) and len(est.zones) == 1
     assert abs(est.rd - LAB_RD) < 0.01 * LAB_RD and est.tip_grains >= 10

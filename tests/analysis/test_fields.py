@@ -4,7 +4,7 @@ closed-form volumes and the engine's own forces.
 Grains: radius 0.8-1.0 mm, rho = 2500 kg/m^3, linear springs kn = 1e5 N/m, ks = kn/2, no gravity unless
 said, frictionless walls. Stresses compression positive. Every tolerance would catch a factor of two.
 
-Also runnable as an MPI job (``mpiexec -n 2 python tests/test_fields.py OUT.npz``): see
+Also runnable as an MPI job (``mpiexec -n 2 python tests/analysis/test_fields.py OUT.npz``): see
 test_one_and_two_ranks_give_identical_fields.
 """
 from __future__ import annotations

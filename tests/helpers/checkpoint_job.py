@@ -1,8 +1,8 @@
-"""Run the sheared slab of tests/mpi_oracle.py with checkpoints (launched by tests/test_checkpoint.py).
+"""Run the sheared slab of tests/helpers/mpi_oracle.py with checkpoints (launched by tests/io/test_checkpoint.py).
 
-    [mpiexec -n P] python tests/checkpoint_job.py --steps 1500 --checkpoint ck.h5 --final-checkpoint
-    [mpiexec -n P] python tests/checkpoint_job.py --restart ck.h5 --steps 1500 --out result.json
-    python tests/checkpoint_job.py --steps 100000 --checkpoint ck.h5 --signal --started started   # then SIGTERM
+    [mpiexec -n P] python tests/helpers/checkpoint_job.py --steps 1500 --checkpoint ck.h5 --final-checkpoint
+    [mpiexec -n P] python tests/helpers/checkpoint_job.py --restart ck.h5 --steps 1500 --out result.json
+    python tests/helpers/checkpoint_job.py --steps 100000 --checkpoint ck.h5 --signal --started started   # then SIGTERM
 
 --signal installs the SIGTERM/SIGINT checkpoint handler; --started DIR makes every rank write DIR/pid.<rank>
 (its process id) once stepping has begun. A signal-stopped run exits with status 1 and the message naming

@@ -3,7 +3,7 @@ known friction from data the simulator made.
 
 The search logic is first checked on an analytic stand-in of the simulator (a TEST DOUBLE: a hyperbolic
 q/p - eps_a curve whose amplitude grows with mu), then the real thing: a 600-grain sample (the one of
-tests/test_triaxial.py's series, prepared once per process) with rolling resistance from the Hostun
+tests/element/test_triaxial.py's series, prepared once per process) with rolling resistance from the Hostun
 sphericity ('variable_high'), "measured" at mu = 0.55 (the seeds' Hostun value) plus noise, calibrated from
 the bounds (0.35, 0.8) in at most 5 runs (~50-70 s on 2 shared cores, 6 runs of 32,000 steps).
 """

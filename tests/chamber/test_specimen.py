@@ -20,11 +20,19 @@ def specimen():
 
 
 def test_total_porosity_is_the_target(specimen):
+    # measured on the generated specimen: the solid of its grains inside the chamber its walls enclose now
+    # (generation lays the grains out loosened, 6 % above the target, and compresses the walls back: without
+    # that stage the enclosed volume, and n, would stay ~0.06 higher)
     spec, res = specimen
     r = res.sim.ordered("radius")
     solid = (4.0 / 3.0 * math.pi * r**3).sum()
-    n = 1.0 - solid / (math.pi * spec.chamber_radius**2 * spec.height)
+    walls = {w.name: w for w in res.sim.walls}
+    height = float(walls["top"].point[2] - walls["bottom"].point[2])
+    n = 1.0 - solid / (math.pi * walls["ring0"].radius**2 * height)
     assert n == pytest.approx(spec.porosity, abs=0.005)     # 0.44 +- 0.005 (a factor-2 slip gives 0.72 or -0.12)
+    # and from the particles' own volumes, zone by zone (exact sphere parts): the same porosity overall
+    zone_n = np.asarray(res.porosity.porosity)
+    assert np.all(np.abs(zone_n - spec.porosity) < 0.03)
 
 
 def test_zone_and_interface_porosity(specimen):

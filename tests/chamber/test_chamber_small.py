@@ -5,14 +5,13 @@ import sys
 
 import pytest
 
-from test_mpi import launch as _launch_oracle  # noqa: F401  (same mpiexec discovery)
-from test_mpi import mpiexec
+from harness import HELPERS, REPO, mpiexec
 
 import os
 import subprocess
 from pathlib import Path
 
-JOB = Path(__file__).resolve().parent / "chamber_job.py"
+JOB = HELPERS / "chamber_job.py"
 
 
 PENETRATE = 0.03    # [m]: a 25 mm cone at 0.5 m/s after consolidation (BC1 runs)
@@ -97,7 +96,7 @@ def test_every_bc_consolidates_to_both_stresses_then_holds_its_strain_controlled
 def test_check_prints_the_consolidation_stage():
     from vcc.chamber.estimate import estimate, format_estimate
     from vcc.chamber.job import load_job
-    job = load_job(Path(__file__).resolve().parents[1] / "jobs" / "enel_ismes_bc3_122.toml")
+    job = load_job(REPO / "jobs" / "enel_ismes_bc3_122.toml")
     assert "consolidation: BC1 to σv/σh, then BC3" in format_estimate(estimate(job), job)
 
 

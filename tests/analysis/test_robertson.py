@@ -11,7 +11,9 @@ from vcc.cli import robertson as robertson_cli
 
 KPA = 1e3
 MPA = 1e6
-FIELD_CPT = Path(__file__).resolve().parents[2] / "shared" / "data" / "field_cpt_standard_1.csv"
+from harness import FIELD_CPT  # noqa: E402
+
+NEEDS_SHARED = [FIELD_CPT]
 
 
 # ======================================================================= normalisation

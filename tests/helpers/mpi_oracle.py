@@ -1,10 +1,10 @@
-"""Run a dense, sheared packing for N steps and print its state checksum (launched by tests/test_mpi.py).
+"""Run a dense, sheared packing for N steps and print its state checksum (launched by tests/domain/test_mpi.py).
 
 A slab of the benchmark packing, periodic in x and y, between two frictional plane walls that shear it
 (+-x) and squeeze it slightly (z), with rolling resistance: every piece of the parallel machinery is used
 (periodic ghosts, halo exchange, migration with contact and wall history, rebalancing, wall-force sums).
 
-    mpiexec -n P python tests/mpi_oracle.py --steps 10000 --out result.json
+    mpiexec -n P python tests/helpers/mpi_oracle.py --steps 10000 --out result.json
 """
 import argparse
 import json
@@ -17,7 +17,7 @@ import vcc
 from domain import Box, make_domain, run_guarded
 from vcc.tools.bench import bench_model, load_packing
 
-SHARED = Path(__file__).resolve().parents[2] / "shared"
+from harness import SHARED  # noqa: E402
 
 
 def two_zone(x, r, rho, lo, hi, z0, z1, coarse_radius: float, coarse_from: float = 0.45):

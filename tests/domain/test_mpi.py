@@ -13,17 +13,13 @@ from pathlib import Path
 
 import pytest
 
-HERE = Path(__file__).resolve().parent
-ORACLE = HERE / "mpi_oracle.py"
-PACKING = HERE.parents[1] / "shared" / "bench" / "pack20k.npz"
+from harness import HELPERS, PACK20K as PACKING, mpiexec  # noqa: F401 (mpiexec: used by the other MPI tests too)
+
+ORACLE = HELPERS / "mpi_oracle.py"
+NEEDS_SHARED = [PACKING]
 STEPS = 10_000
 
-pytestmark = [pytest.mark.mpi, pytest.mark.skipif(not PACKING.exists(), reason="needs ../shared/bench")]
-
-
-def mpiexec() -> str:
-    local = Path(sys.executable).parent / "mpiexec"
-    return str(local) if local.exists() else (shutil.which("mpiexec") or "mpiexec")
+pytestmark = [pytest.mark.mpi]
 
 
 def launch(ranks: int, *args, timeout: float = 600, env_extra=None):
@@ -111,7 +107,6 @@ TWO_ZONE_STEPS = 3000
 def _two_zone_tree(ranks: int):
     import numpy as np
 
-    sys.path.insert(0, str(HERE))
     from mpi_oracle import build
 
     from domain.plan import halo_requirement, rank_rmax

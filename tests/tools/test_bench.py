@@ -9,21 +9,7 @@ import pytest
 from vcc.tools import bench
 from vcc.tools import lammps
 
-PACK20K = Path(__file__).resolve().parents[2] / "shared" / "bench" / "pack20k.npz"
-HAVE_LMP = shutil.which("lmp") is not None
-N_SIDE = 12            # 12^3 = 1728 spheres
-SPACING = 1.0e-3       # [m]
-
-
-def lattice_packing(path, n_side=N_SIDE, seed=3):
-    """Simple cubic lattice in a periodic box; radii 0.5-0.51 mm at spacing 1 mm: exactly 6 contacts each."""
-    rng = np.random.default_rng(seed)
-    g = np.stack(np.meshgrid(*[np.arange(n_side)] * 3, indexing="ij"), -1).reshape(-1, 3)
-    x = (g + 0.5) * SPACING
-    r = 0.5 * SPACING * (1.0 + 0.02 * rng.random(len(x)))
-    np.savez(path, id=np.arange(1, len(x) + 1), x=x, radius=r, density=np.full(len(x), 2650.0),
-             boxlo=np.zeros(3), boxhi=np.full(3, n_side * SPACING))
-    return str(path)
+from harness import HAVE_LMP, N_SIDE, PACK20K, SPACING, lattice_packing  # noqa: F401
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +105,6 @@ def test_write_data(tiny, tmp_path):
 
 
 @pytest.mark.skipif(not HAVE_LMP, reason="LAMMPS (lmp) not installed")
-@pytest.mark.skipif(not PACK20K.exists(), reason="../shared/bench/pack20k.npz missing")
 @pytest.mark.timeout(300)
 def test_lammps_pack20k_rate():
     out = lammps.run_lammps_bench(str(PACK20K), 50, warmup=10)

@@ -12,10 +12,8 @@ import pytest
 
 from vcc.cli import main as cli
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_bench import HAVE_LMP, N_SIDE, lattice_packing  # noqa: E402
+from harness import HAVE_LMP, N_SIDE, REPO, lattice_packing  # noqa: E402
 
-REPO = Path(__file__).resolve().parents[1]
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1", PYTHONPATH=str(REPO))
 REQUIRED = ("particle_steps_per_s", "contacts_per_particle", "rebuilds", "bytes_per_particle", "phase_seconds",
             "state_checksum", "particles", "steps", "ranks")
