@@ -70,7 +70,7 @@ def test_every_bc_consolidates_to_both_stresses_then_holds_its_strain_controlled
     stress is not asserted: this loose, free-rotating specimen at K = 0.5 is near the spheres' critical
     state and creeps under BC1 -- the unbalanced-force ratio stays at ~0.035 --, so under BC2 the plates
     relax from 100 to ~50 kPa in 3,000 steps, measured.)"""
-    from vcc.lab.servo import BOUNDARY_CONDITIONS
+    from vcc.chamber.job import BOUNDARY_CONDITIONS
     r = bc1_serial
     for wall, target in {"bottom": 100e3, "top": 100e3, "ring0": 50e3}.items():
         assert abs(r["wall_stress"][wall] / target - 1.0) < 0.01, (wall, r["wall_stress"][wall])
