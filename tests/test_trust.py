@@ -20,7 +20,7 @@ import numpy as np
 import pytest
 
 HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE))
+sys.path.insert(0, str(HERE / "io"))             # test_checkpoint's cylinder_case (helpers: tests/conftest.py)
 TINY = HERE / "data" / "tiny_chamber.toml"
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
            PYTHONPATH=str(HERE.parent) + os.pathsep + os.environ.get("PYTHONPATH", ""))
@@ -121,7 +121,7 @@ def test_1_a_real_full_disk_gives_a_message_not_a_crash(tmpfs):
 
 # ------------------------------------------------------------------------------------------ 2 signal in generation
 def _signal_during_generation(tmp_path, ranks, signum):
-    from test_mpi import mpiexec
+    from harness import mpiexec
     from vcc.chamber.checkpoints import newest_checkpoint
 
     cmd = [sys.executable, "-m", "vcc.cli.main", "consolidate", str(TINY), "--out", str(tmp_path),
@@ -312,7 +312,7 @@ def test_9_ranks_holding_different_jobs_are_stopped_before_any_work():
 
 @pytest.mark.mpi
 def test_9_under_mpiexec_a_rank_with_another_job_file_stops_every_rank(tmp_path):
-    from test_mpi import mpiexec
+    from harness import mpiexec
 
     other = tmp_path / "other.toml"
     other.write_text(TINY.read_text().replace("seed = 3", "seed = 4"))
@@ -349,7 +349,7 @@ def test_10_the_watchdog_names_the_rank_and_stage_and_aborts():
 
 @pytest.mark.mpi
 def test_10_a_stalled_rank_ends_the_whole_job(tmp_path):
-    from test_mpi import mpiexec
+    from harness import mpiexec
 
     script = tmp_path / "stall.py"
     script.write_text(
