@@ -5,6 +5,7 @@ import numpy as np
 import pytest
 
 from vcc.analysis import shape as S
+from vcc.analysis import sphericity as SPH
 from vcc.analysis.shape import (
     PRESETS,
     ROTATION_PRESETS,
@@ -132,7 +133,7 @@ def test_two_cases_meet_continuously():
     m, s = 0.85, 0.05
     k = m * (1 - m) / (s * s) - 1            # the plain beta on [0, 1] with this mean and std
     a, b = m * k, (1 - m) * k
-    g0 = S._beta_skew(a, b)
+    g0 = SPH._beta_skew(a, b)
     lo = MomentSphericity(m, s, g0 - 1e-9).params
     hi = MomentSphericity(m, s, g0 + 1e-9).params
     assert lo["lower"] == 0.0 and hi["upper"] == 1.0
@@ -250,7 +251,7 @@ def test_size_correlation_achieved_and_marginal_kept():
     psi = src.sample(n, rng, sizes=d, size_correlation=-0.26)
     assert abs(rank_correlation(psi, d ** 3) - (-0.26)) < 0.05
     assert np.all((psi > 0) & (psi <= 1))
-    m = S._moments(psi)
+    m = SPH._moments(psi)
     assert abs(m["mean"] - 0.82) < 0.01 and abs(m["std"] - 0.06) < 0.01 and abs(m["skew"] + 0.75) < 0.1
     # same draws with and without correlation: the values are only reordered
     a = src.sample(n, np.random.default_rng(5), sizes=d, size_correlation=0.0)
