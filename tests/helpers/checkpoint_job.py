@@ -17,7 +17,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
 
-from mpi_oracle import SHARED, build  # noqa: E402
+from mpi_oracle import PACK20K, build  # noqa: E402
 
 from domain import make_domain, run_guarded  # noqa: E402
 from vcc import Simulation  # noqa: E402
@@ -35,7 +35,7 @@ def result_of(sim) -> dict:
 
 def main(argv=None):
     ap = argparse.ArgumentParser()
-    ap.add_argument("--packing", default=str(SHARED / "bench" / "pack20k.npz"))
+    ap.add_argument("--packing", default=str(PACK20K))
     ap.add_argument("--steps", type=int, required=True, help="steps to run in this launch")
     ap.add_argument("--restart", default=None, help="continue from this checkpoint")
     ap.add_argument("--checkpoint", default="checkpoint.h5")

@@ -17,8 +17,17 @@ TESTS = HELPERS.parent                              # tests
 DATA = TESTS / "data"                               # small inputs shipped with the tests
 REPO = TESTS.parent
 SHARED = REPO.parent / "shared"                     # ../shared beside the checkout: bench packing, field CPT
-PACK20K = SHARED / "bench" / "pack20k.npz"
-FIELD_CPT = SHARED / "data" / "field_cpt_standard_1.csv"
+
+
+def _shared_or_shipped(rel: str, shipped: str) -> Path:
+    """../shared/<rel> where the checkout has it, else the copy shipped in tests/data (the same file), so
+    that the MPI oracle, the restart and the Robertson tests never depend on a folder outside the repo."""
+    p = SHARED / rel
+    return p if p.exists() else DATA / shipped
+
+
+PACK20K = _shared_or_shipped("bench/pack20k.npz", "pack20k.npz")                    # 20,000 spheres, phi 0.62
+FIELD_CPT = _shared_or_shipped("data/field_cpt_standard_1.csv", "field_cpt_standard_1.csv")
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1")
 HAVE_LMP = shutil.which("lmp") is not None
 
@@ -29,8 +38,8 @@ def missing_shared(paths) -> str | None:
     if not gone:
         return None
     return (f"missing shared test data: {', '.join(gone)}. These tests need the project's shared/ folder "
-            f"beside the checkout ({SHARED}): the bench packing (shared/bench/pack20k.npz) and the field CPT "
-            "(shared/data/field_cpt_standard_1.csv).")
+            f"beside the checkout ({SHARED}) or their copies in {DATA}: the bench packing (pack20k.npz) and "
+            "the field CPT (field_cpt_standard_1.csv).")
 
 
 def mpiexec() -> str:

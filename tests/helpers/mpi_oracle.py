@@ -17,7 +17,7 @@ import vcc
 from domain import Box, make_domain, run_guarded
 from vcc.tools.bench import bench_model, load_packing
 
-from harness import SHARED  # noqa: E402
+from harness import PACK20K  # noqa: E402
 
 
 def two_zone(x, r, rho, lo, hi, z0, z1, coarse_radius: float, coarse_from: float = 0.45):
@@ -67,7 +67,7 @@ def build(packing: Path, slab: float = 0.25, wall_speed: float = 0.1, coarse_rad
 def main(argv=None):
     ap = argparse.ArgumentParser()
     ap.add_argument("--steps", type=int, default=10000)
-    ap.add_argument("--packing", default=str(SHARED / "bench" / "pack20k.npz"))
+    ap.add_argument("--packing", default=str(PACK20K))
     ap.add_argument("--slab", type=float, default=0.25)
     ap.add_argument("--out", default=None)
     ap.add_argument("--strict-halo", action="store_true", help="refuse subdomains thinner than their local halo")

@@ -20,7 +20,7 @@ import time
 from dataclasses import dataclass, field
 
 from vcc.chamber.job import BOUNDARY_CONDITIONS
-from vcc.chamber.walls import FULL_CIRCLE, attach_boundary, chamber_volume
+from vcc.chamber.walls import FULL_CIRCLE, STRAIN, attach_boundary, chamber_volume
 from vcc.lab.measure import unbalanced_ratio
 from vcc.engine.walls import CylinderWall, PlaneWall
 from vcc.lab.servo import FixedWall, StressServo
@@ -80,7 +80,7 @@ def switch_boundary(sim, bc: str) -> dict:
     for walls, mode in (((bottom, top), plates), (rings, lateral)):
         for w in walls:
             c = w.controller
-            if mode == "strain" and not isinstance(c, FixedWall):
+            if mode == STRAIN and not isinstance(c, FixedWall):
                 area_fn = getattr(c, "area_fn", None)
                 area = getattr(c, "area", None)
                 w.controller = FixedWall(area_fn=area_fn) if area_fn is not None else FixedWall(area=area)

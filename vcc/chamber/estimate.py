@@ -45,7 +45,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from vcc.chamber.job import LAB_RD, Job
+from vcc.chamber.job import BOUNDARY_CONDITIONS, LAB_RD, Job
 from vcc.units import JobError
 
 __all__ = ["DEFAULT_RATE", "BYTES_PER_PARTICLE", "BASE_BYTES_PER_RANK", "CONSOLIDATION_CROSSINGS",
@@ -236,7 +236,5 @@ def _stage_words(bc: str) -> str:
 
 
 def _bc_words(bc: str):
-    from vcc.chamber.job import BOUNDARY_CONDITIONS
-
     tb, lat = BOUNDARY_CONDITIONS[bc]
     return (f"top/bottom {tb}", f"lateral {lat}")

@@ -19,11 +19,12 @@ import h5py
 import numpy as np
 import pytest
 
-HERE = Path(__file__).resolve().parent
-sys.path.insert(0, str(HERE / "io"))             # test_checkpoint's cylinder_case (helpers: tests/conftest.py)
-TINY = HERE / "data" / "tiny_chamber.toml"
+from harness import DATA, REPO, TESTS  # noqa: E402
+
+sys.path.insert(0, str(TESTS / "io"))            # test_checkpoint's cylinder_case (helpers: tests/conftest.py)
+TINY = DATA / "tiny_chamber.toml"
 ENV = dict(os.environ, OMPI_ALLOW_RUN_AS_ROOT="1", OMPI_ALLOW_RUN_AS_ROOT_CONFIRM="1",
-           PYTHONPATH=str(HERE.parent) + os.pathsep + os.environ.get("PYTHONPATH", ""))
+           PYTHONPATH=str(REPO) + os.pathsep + os.environ.get("PYTHONPATH", ""))
 
 
 def vcc_cli(*args, timeout=300, **kw):
