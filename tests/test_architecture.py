@@ -103,3 +103,27 @@ def test_no_module_level_import_cycles():
     # cycles that do not pass through a package __init__ are real
     real = [c for c in cycles if not any((ROOT / c_.replace(".", "/") / "__init__.py").exists() for c_ in c)]
     assert not real, "import cycles: " + "; ".join(" -> ".join(c) for c in real)
+
+
+# imports inside functions: only heavy or optional dependencies (loaded on first use), an import guarded by
+# try/except ImportError, or one whose line (or the line above) says why in a comment
+LAZY_OK = {"matplotlib", "pyvista", "mpi4py"}
+
+
+def test_imports_inside_functions_only_where_they_say_why():
+    bad = []
+    for name, path in _modules("vcc"):
+        src = path.read_text().split("\n")
+        tree = ast.parse("\n".join(src))
+        guarded = {id(n) for t in ast.walk(tree) if isinstance(t, ast.Try) for b in t.body for n in ast.walk(b)}
+        for f in ast.walk(tree):
+            if not isinstance(f, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                continue
+            for node in ast.walk(f):
+                if not isinstance(node, (ast.Import, ast.ImportFrom)):
+                    continue
+                mod = node.module if isinstance(node, ast.ImportFrom) else node.names[0].name
+                said = "#" in src[node.lineno - 1] or src[node.lineno - 2].strip().startswith("#")
+                if (mod or "").split(".")[0] not in LAZY_OK and id(node) not in guarded and not said:
+                    bad.append(f"{path.relative_to(ROOT)}:{node.lineno} imports {mod} inside a function")
+    assert not bad, "\n".join(sorted(set(bad)))

@@ -49,6 +49,7 @@ import numpy as np
 from vcc.analysis.cpt_file import FS_MAX, QC_MAX
 from vcc.io import csvmeta
 from vcc.io.csvmeta import CSVMetaError, MetaEntry, unit_factor
+from vcc.analysis import ticino
 
 __all__ = [
     "MeasuredDataError",
@@ -596,8 +597,6 @@ def ticino_reference_cpt(sigma_v: float, sigma_h: float, dr: float = 0.90, bc: i
     chamber_diameter: float  # [m] recorded in the metadata (ENEL-ISMES: 1.2 m)
     cone_diameter: float     # [m] recorded in the metadata (standard cone: 35.6 mm)
     """
-    from vcc.analysis import ticino
-
     if bc != 1:
         raise ValueError(f"bc = {bc!r}: the published chamber-size correction is for BC1 only (vcc.analysis.ticino)")
     d = np.round(np.arange(0.10, 0.70 + 1e-9, 0.02), 6) if depths is None else np.asarray(depths, float)

@@ -17,6 +17,8 @@ import glob
 import os
 import re
 
+from vcc.io.checkpoint import read_checkpoint, write_checkpoint
+
 KEEP = 2
 
 
@@ -53,8 +55,6 @@ class JobCheckpoints:
         return self.write(sim, stage)
 
     def write(self, sim, stage) -> str:
-        from vcc.io.checkpoint import write_checkpoint
-
         if callable(stage):
             stage = stage()
         path = write_checkpoint(sim, checkpoint_path(self.out_dir, self.name, sim.step_count), stage=stage)
@@ -72,8 +72,6 @@ class JobCheckpoints:
 def newest_checkpoint(out_dir: str, name: str, verbose: bool = False):
     """(path, vcc.io.checkpoint.Checkpoint) of the newest valid checkpoint of job ``name`` in ``out_dir``
     carrying a stage record, or (None, None)."""
-    from vcc.io.checkpoint import read_checkpoint
-
     for _, path in reversed(_listed(out_dir, name)):
         try:
             ck = read_checkpoint(path)

@@ -11,7 +11,7 @@ Memory: ``BYTES_PER_PARTICLE`` = 1 KB per particle, measured with ``vcc bench`` 
 history at ~5.9 contacts per particle), plus ``BASE_BYTES_PER_RANK`` (~160 MB measured: the interpreter,
 numpy and the compiled kernels) per rank.
 
-Time step: the run's own (``vcc.chamber.prepare.job_time_step`` -> ``vcc.engine.timestep``): run.dt_safety x
+Time step: the run's own (``job_time_step`` -> ``vcc.engine.timestep``): run.dt_safety x
 the smallest critical step of every contact model of the run (grain-grain, grain-wall, the penetrometer's
 kn, ks) on the smallest grain of the radii the specimen will have (drawn with the job's seed as generation
 draws them), so the printed dt is the dt integrated with, bit for bit.
@@ -46,6 +46,9 @@ import math
 from dataclasses import dataclass
 
 from vcc.chamber.job import BOUNDARY_CONDITIONS, LAB_RD, Job
+from vcc.chamber.penetrate import penetrometer_contact, penetrometer_from_job
+from vcc.chamber.specimen import SpecimenSpec, specimen_radii
+from vcc.engine.timestep import stable_time_step
 from vcc.units import JobError
 
 __all__ = ["DEFAULT_RATE", "BYTES_PER_PARTICLE", "BASE_BYTES_PER_RANK", "CONSOLIDATION_CROSSINGS",
@@ -142,9 +145,7 @@ def estimate(job: Job, rate: float = DEFAULT_RATE, ranks: int = 1) -> Estimate:
                                  d_min=g.dmin, d50=g.d50, d_max=g.dmax))
     total = int(round(sum(r.particles for r in rows)))
 
-    # time step: the one the run uses (vcc.chamber.prepare.job_time_step on the radii the specimen will have)
-    from vcc.chamber.prepare import job_time_step
-
+    # time step: the one the run uses (job_time_step on the radii the specimen will have)
     ts = job_time_step(job)
     dt_crit, governed, dt = ts.critical, ts.governed_by, ts.dt
     # (the cone's springs are in the step from the start: no dt_safety can leave the cone above it, as the old
@@ -238,3 +239,26 @@ def _stage_words(bc: str) -> str:
 def _bc_words(bc: str):
     tb, lat = BOUNDARY_CONDITIONS[bc]
     return (f"top/bottom {tb}", f"lateral {lat}")
+
+
+def specimen_spec(job: Job) -> SpecimenSpec:
+    return SpecimenSpec(chamber_radius=0.5 * job.chamber.diameter, height=job.chamber.height,
+                        zones=job.multiscale_zones(), gsd=job.sand.distribution, porosity=job.sand.target_porosity,
+                        density=job.sand.density, sector=job.chamber.sector, seed=job.run.seed)
+
+
+def time_step_contacts(job: Job) -> dict:
+    """Every contact model of the job's run, by label: grains, chamber walls, the penetrometer."""
+    grain = job.contact_model()
+    return {"grain contact": grain, "wall contact": job.wall_contact_model(),
+            "grain-cone contact": penetrometer_contact(penetrometer_from_job(job), grain)}
+
+
+def job_time_step(job: Job, radii=None):
+    """The job's time step (vcc.engine.timestep.TimeStep): dt_safety x the critical step of its stiffest
+    contact on its smallest grain, from the radii the specimen will have (drawn as generate() draws them).
+    `vcc check` prints it and the run integrates with it."""
+    if radii is None:
+        radii = specimen_radii(specimen_spec(job))
+    return stable_time_step(job.run.dt_safety, time_step_contacts(job), radii, job.sand.density,
+                            job.run.density_scale, rotates=job.shape.rotation != "fixed")

@@ -45,6 +45,12 @@ import re
 import tomllib
 from dataclasses import MISSING, dataclass, field, replace
 from pathlib import Path
+import scaling
+
+from vcc.analysis import shape as sh
+from vcc.analysis.shape import PRESETS, RollingFrictionLaw
+from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance, ViscousDamping
+from vcc.engine.simulation import RunSettings
 
 __all__ = [
     "JobError",
@@ -152,8 +158,6 @@ class Sand(_Section):
         super()._check_fields()
 
     def _check(self):
-        import scaling
-
         if self.gsd == GSD_BUILTIN:
             dist = scaling.ticino_ts4()
             if self.emin is None:
@@ -189,8 +193,6 @@ class Sand(_Section):
         """Porosity n [-] of the specimen (from relative_density through emin, emax if that was given)."""
         if self.porosity is not None:
             return self.porosity
-        import scaling
-
         e = scaling.void_ratio_from_dr(self.relative_density, self.emin, self.emax)
         return scaling.porosity_from_void_ratio(e)
 
@@ -201,8 +203,6 @@ class Sand(_Section):
             return self.relative_density
         if self.emin is None or self.emax is None:
             return None
-        import scaling
-
         return float(scaling.relative_density(scaling.void_ratio_from_porosity(self.porosity), self.emin,
                                               self.emax))
 
@@ -252,8 +252,6 @@ class Shape(_Section):
     source: object = field(default=None, init=False, repr=False, compare=False)
 
     def _check(self):
-        from vcc.analysis import shape as sh
-
         if self.rotation != "resisted":
             for name in ("sphericity", "mu_r"):
                 if getattr(self, name) is not None:
@@ -278,8 +276,6 @@ class Shape(_Section):
             raise _bad(self.key("size_correlation"), self.size_correlation, "needs shape.sphericity")
 
     def law(self):
-        from vcc.analysis.shape import RollingFrictionLaw
-
         return RollingFrictionLaw(self.law_a, self.law_b)
 
 
@@ -483,8 +479,6 @@ class Job:
 
     # --------------------------------------------------------------------------------------- cross checks
     def _resolve_zones(self):
-        import scaling
-
         z, R = self.zones, self.chamber.radius
         if z.outer_radii is None:
             if len(z.factors) != 3:
@@ -574,8 +568,6 @@ class Job:
     # --------------------------------------------------------------------------------------- builders
     def multiscale_zones(self):
         """scaling.MultiScaleZones of this job."""
-        import scaling
-
         z = self.zones
         radii = z.outer_radii
         if radii is None:   # during __post_init__ only
@@ -584,8 +576,6 @@ class Job:
 
     def contact_model(self):
         """Grain-grain vcc.ContactModel (rolling resistance when shape.rotation is 'resisted')."""
-        from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance, ViscousDamping
-
         c = self.contact
         return ContactModel(LinearSpring(E_mod=c.E_mod, k_ratio=c.k_ratio), c.friction,
                             ViscousDamping(normal_ratio=c.viscous_normal_ratio, shear_ratio=c.viscous_shear_ratio),
@@ -597,8 +587,6 @@ class Job:
 
     def run_settings(self, dt: float):
         """vcc.RunSettings with this job's rotation mode and local damping."""
-        from vcc.engine.simulation import RunSettings
-
         return RunSettings(dt=dt, rotation=self.shape.rotation, local_damping=self.contact.local_damping,
                            density_scale=self.run.density_scale)
 
@@ -623,8 +611,6 @@ def _resolve_path(p: str, base: Path | None) -> str:
 
 def job_from_dict(data: dict, base_dir=None) -> Job:
     """Job from a parsed TOML document (a dict). ``base_dir``: where relative CSV paths are looked up."""
-    from vcc.analysis.shape import PRESETS
-
     if not isinstance(data, dict):
         raise JobError("", f"a job is a TOML table, got {type(data).__name__}")
     base = Path(base_dir) if base_dir is not None else None

@@ -18,39 +18,16 @@ from scaling import MultiScaleZones, porosity_by_zone
 from vcc.analysis.shape import assign_rolling_friction
 from vcc.chamber.checkpoints import JobCheckpoints
 from vcc.chamber.consolidate import ConsolidationReport, consolidate, consolidation_stage_text, switch_boundary
+# the job's time step and specimen live with the estimate (vcc check prints what the run uses); re-exported
+from vcc.chamber.estimate import job_time_step, specimen_spec, time_step_contacts  # noqa: F401
 from vcc.chamber.job import Job, dumps_job, loads_job
-from vcc.chamber.penetrate import penetrometer_contact, penetrometer_from_job
 from vcc.chamber.preflight import domain_of, preflight, write_json
-from vcc.chamber.specimen import GenerationInterrupted, SpecimenSpec, generate, generation_contact, specimen_radii
+from vcc.chamber.specimen import GenerationInterrupted, SpecimenSpec, generate, generation_contact
 from vcc.chamber.walls import FULL_CIRCLE, attach_to_walls
 from vcc.io.checkpoint import read_checkpoint, restart, write_checkpoint
-from vcc.engine.timestep import stable_time_step
 from vcc.io.outputs import guarded_write
 from vcc.io.signals import install_signal_checkpoint
 from vcc.lab.servo import FixedWall
-
-
-def specimen_spec(job: Job) -> SpecimenSpec:
-    return SpecimenSpec(chamber_radius=0.5 * job.chamber.diameter, height=job.chamber.height,
-                        zones=job.multiscale_zones(), gsd=job.sand.distribution, porosity=job.sand.target_porosity,
-                        density=job.sand.density, sector=job.chamber.sector, seed=job.run.seed)
-
-
-def time_step_contacts(job: Job) -> dict:
-    """Every contact model of the job's run, by label: grains, chamber walls, the penetrometer."""
-    grain = job.contact_model()
-    return {"grain contact": grain, "wall contact": job.wall_contact_model(),
-            "grain-cone contact": penetrometer_contact(penetrometer_from_job(job), grain)}
-
-
-def job_time_step(job: Job, radii=None):
-    """The job's time step (vcc.engine.timestep.TimeStep): dt_safety x the critical step of its stiffest
-    contact on its smallest grain, from the radii the specimen will have (drawn as generate() draws them).
-    `vcc check` prints it and the run integrates with it."""
-    if radii is None:
-        radii = specimen_radii(specimen_spec(job))
-    return stable_time_step(job.run.dt_safety, time_step_contacts(job), radii, job.sand.density,
-                            job.run.density_scale, rotates=job.shape.rotation != "fixed")
 
 
 def shape_assigner(job: Job):

@@ -19,6 +19,7 @@ import sys
 
 from domain import run_guarded
 
+from vcc import __version__
 from vcc.cli.common import DEFAULT_PACKING  # noqa: F401  (where `vcc bench` looks by default; tests read it here)
 
 # subcommand -> (module, one-line help). The module is imported only when its command runs: `vcc bench` must
@@ -37,8 +38,6 @@ COMMANDS = {
 
 def build_parser() -> argparse.ArgumentParser:
     """The top-level parser: --help, --version and the list of subcommands (each parses its own arguments)."""
-    from vcc import __version__
-
     p = argparse.ArgumentParser(prog="vcc", description="DEM of cone penetration tests in a virtual "
                                 "calibration chamber of sand.")
     p.add_argument("--version", action="version", version=f"vcc {__version__}")

@@ -12,6 +12,8 @@ import re
 import shutil
 import subprocess
 import tempfile
+
+from vcc.tools.bench import load_packing
 from pathlib import Path
 
 import numpy as np
@@ -69,7 +71,6 @@ def _clean_env() -> dict:
 
 def write_data(npz_path: str, data_path: str) -> int:
     """Write a LAMMPS ``atom_style sphere`` data file from a packing .npz; returns the number of atoms."""
-    from vcc.tools.bench import load_packing
     x, r, rho, lo, hi = load_packing(npz_path)
     length = hi - lo
     xw = lo + np.mod(x - lo, length)          # wrap into the periodic box
