@@ -80,7 +80,7 @@ def test_every_bc_consolidates_to_both_stresses_then_holds_its_strain_controlled
         assert abs(s["stress_at_switch"][wall] / target - 1.0) < 0.01, (wall, s["stress_at_switch"][wall])
     for wall, target in {"bottom": 100e3, "top": 100e3, "ring0": 50e3}.items():
         mode = plates if wall in ("bottom", "top") else lateral
-        if mode == "strain":
+        if mode == "zero strain":       # the words of vcc.chamber.job.BOUNDARY_CONDITIONS
             assert s["controllers"][wall] == "FixedWall"
             assert s["moved"][wall] == 0.0, (wall, s["moved"][wall])
             assert s["stress"][wall] > 0.0
