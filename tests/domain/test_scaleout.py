@@ -104,4 +104,6 @@ def test_single_scale_job_keeps_the_lab_rd_without_multiscaling():
     assert abs(est.rd - LAB_RD) < 0.01 * LAB_RD and est.tip_grains >= 10
     # the multi-scaled job's fine zone everywhere: ~14x its particles, the same smallest grain and time step
     assert 10 < est.particles / estimate.estimate(multi).particles < 20
-    assert est.dt == estimate.estimate(multi).dt
+    # the step is taken on the smallest grain actually drawn (vcc.engine.timestep): a draw 14x larger reaches a
+    # slightly smaller one (measured: 1.71617e-6 vs 1.71636e-6 s), so equal to 1e-3, not bit for bit
+    assert est.dt == pytest.approx(estimate.estimate(multi).dt, rel=1e-3)
