@@ -136,6 +136,74 @@ def plot_profile(path, depth, qc, fs=None, steady=None, correlation=None, title:
     return fig
 
 
+def plot_profile_groups(path, groups: dict, title: str | None = None):
+    """The qc and fs profiles of several runs, one row of axes (qc, fs) per group.
+
+    groups: {group label: [(run label, depth [m], qc [Pa], fs [Pa]), ...]}; depth positive down (drawn
+    downwards). One line per run (gid "qc:<run>" / "fs:<run>", x data in MPa / kPa)."""
+    if not groups:
+        raise ValueError("groups = {} is not allowed: at least one group of runs")
+    fig = _figure(9.0, 3.6 * len(groups) + 0.6)
+    axes = fig.subplots(len(groups), 2, squeeze=False, sharey="row")
+    for (label, runs), (aq, af) in zip(groups.items(), axes):
+        for name, depth, qc, fs in runs:
+            depth = _vector("depth", depth)
+            aq.plot(_vector("qc", qc, len(depth)) / MPA, depth, lw=1.0, gid=f"qc:{name}", label=name)
+            af.plot(_vector("fs", fs, len(depth)) / KPA, depth, lw=1.0, gid=f"fs:{name}", label=name)
+        for ax, xl in ((aq, "qc [MPa]"), (af, "fs [kPa]")):
+            ax.set_xlabel(xl)
+            ax.grid(alpha=0.3)
+        aq.invert_yaxis()          # shared with fs: once per row
+        aq.set_ylabel(f"{label}: tip depth [m]")
+        aq.legend(fontsize=7, loc="lower right")
+    if title:
+        fig.suptitle(title)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
+def plot_case_values(path, labels, values, errors=None, bands=None, marks=None, title: str | None = None,
+                     xlabel: str = "steady qc [MPa]", scale: float = MPA, marks_label: str = "correlation"):
+    """One value per case with its error bar, beside the case's reference band where it has one.
+
+    labels: case names; values, errors: [Pa] (NaN: not run yet, drawn as nothing); bands: per case a
+    (low, high) pair [Pa] or (NaN, NaN) for none, drawn as a shaded bar (gid "band:<case>"); marks: per case
+    one more value [Pa] drawn as a cross (e.g. the Ticino correlation; NaN: none)."""
+    n = len(labels)
+    values = _vector("values", values, n)
+    errors = np.zeros(n) if errors is None else np.nan_to_num(_vector("errors", errors, n))
+    fig = _figure(7.0, 0.45 * n + 1.6)
+    ax = fig.subplots()
+    y = np.arange(n)
+    first = True
+    for k, band in enumerate(bands or []):
+        lo, hi = (float(b) for b in band)
+        if math.isfinite(lo) and math.isfinite(hi):
+            ax.fill_betweenx([k - 0.35, k + 0.35], lo / scale, hi / scale, color="tab:orange", alpha=0.35, lw=0,
+                             gid=f"band:{labels[k]}", label="reference band" if first else None)
+            first = False
+    if marks is not None:
+        m = _vector("marks", marks, n)
+        ok = np.isfinite(m)
+        if ok.any():
+            ax.plot(m[ok] / scale, y[ok], "x", color="tab:red", gid="marks", label=marks_label)
+    ok = np.isfinite(values)
+    ax.errorbar(values[ok] / scale, y[ok], xerr=errors[ok] / scale, fmt="o", color="tab:blue", capsize=3,
+                gid="values", label="vcc (steady mean +- standard error)")
+    ax.set_yticks(y)
+    ax.set_yticklabels(labels, fontsize=8)
+    ax.invert_yaxis()
+    ax.set_xlabel(xlabel)
+    ax.grid(alpha=0.3, axis="x")
+    ax.legend(fontsize=7, loc="best")
+    if title:
+        ax.set_title(title, fontsize=9)
+    fig.tight_layout()
+    _save(fig, path)
+    return fig
+
+
 def plot_stress_maps(path, r_edges, z_edges, fields: dict, cone=None, extra=(), title: str | None = None,
                      cmap: str = "viridis"):
     """Maps in the (r, z) plane of sigma_zz and sigma_rr [kPa] (compression positive) and of the ``extra``

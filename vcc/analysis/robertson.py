@@ -38,6 +38,7 @@ import numpy as np
 from vcc.analysis.cpt_file import FS_MAX, QC_MAX, U2_MIN, UNIT_WEIGHT_RANGE, read_cpt_csv  # noqa: F401
 
 __all__ = [
+    "plot_chart_points",
     "PA",
     "GAMMA_W",
     "CN_MAX",
@@ -718,6 +719,31 @@ def plot_charts(result, path_png, title=None):
     plt.close(fig)
     return Path(path_png)
 
+
+
+def plot_chart_points(results: dict, path_png, title=None):
+    """Both Robertson charts with one labelled marker per run: ``results`` {label: classify_arrays result}
+    (each usually one steady point: depth [m], Qtn, Fr [%], qt [Pa], Rf [%]); save a PNG."""
+    import matplotlib
+
+    matplotlib.use("Agg", force=True)
+    import matplotlib.pyplot as plt
+
+    fig, axs = plt.subplots(1, 2, figsize=(13.0, 6.0), constrained_layout=True)
+    _draw_chart_1990(axs[0])
+    _draw_chart_1986(axs[1])
+    markers = "os^vDP*Xhp<>"
+    for k, (label, r) in enumerate(results.items()):
+        kw = dict(marker=markers[k % len(markers)], s=40, zorder=4, label=label, edgecolors="k", linewidths=0.5)
+        axs[0].scatter(np.asarray(r["Fr"], float), np.asarray(r["Qtn"], float), **kw)
+        axs[1].scatter(np.asarray(r["Rf"], float), np.asarray(r["qt"], float) / 1e6, **kw)
+    if results:
+        axs[1].legend(fontsize=7, loc="lower right")
+    if title:
+        fig.suptitle(title)
+    fig.savefig(path_png, dpi=120)
+    plt.close(fig)
+    return Path(path_png)
 
 # =========================================================================== summary & CLI
 def summary(result):

@@ -229,3 +229,37 @@ def classify_results(path, allow_interrupted: bool = False):
     sv = np.full(depth.shape, float(st["sigma_v"]))
     return classify_arrays(depth, s["tip_resistance"][sel], s["sleeve_friction"][sel], sigma_v0=sv,
                            sigma_v0_eff=sv)
+
+
+def read_case_row(path: str) -> dict:
+    """The numbers a study's summary row takes from one finished results file (refused like read_series:
+    incomplete, corrupt or interrupted files are a ValueError naming the file). SI units: porosity and Dr
+    [-], stresses [Pa], qc, fs [Pa], Rf [%], depths [m], wall time [s]; 'job_digest' is the SHA-256 of the
+    job TOML recorded in the file (vcc.chamber.preflight.job_digest of the job that ran); 'series' holds the
+    depth, tip_resistance and sleeve_friction arrays for the study's figures."""
+    s = read_series(path)
+    st, cons = s["steady"], s["consolidation"]
+    nan = float("nan")
+    with h5py.File(path, "r") as f:
+        a = f.attrs
+        ws = {k: float(v[()]) for k, v in f["consolidation/wall_stress_Pa"].items()} \
+            if "consolidation/wall_stress_Pa" in f else {}
+        corr = dict(f["penetration/correlation"].attrs) if "penetration/correlation" in f else {}
+        pen = f["penetration"].attrs
+        row = {"ranks": int(a.get("ranks", 0)), "particles": int(a.get("particles", 0)),
+               "checksum": str(a.get("checksum", "")), "inertial_number": float(pen.get("inertial_number", nan)),
+               # written since the study runner; older files: the penetration's own seconds are a lower bound
+               "wall_seconds": float(a["wall_seconds"]) if "wall_seconds" in a else nan}
+    rings = [v for k, v in ws.items() if k.startswith("ring")]
+    row.update(porosity=float(cons.get("porosity", nan)), relative_density=float(cons.get("relative_density", nan)),
+               sigma_v=ws.get("top", nan), sigma_v_bottom=ws.get("bottom", nan),
+               sigma_h=float(np.mean(rings)) if rings else nan,
+               qc_correlation=float(corr.get("qc_chamber_expected", nan)))
+    for k in ("qc", "qc_sem", "fs", "fs_sem", "friction_ratio", "depth_from", "depth_to", "tip_contacts"):
+        row[k] = float(st[k]) if k in st else nan
+    job_toml = s["job_toml"]
+    row["job_digest"] = hashlib.sha256((job_toml if isinstance(job_toml, str) else job_toml.decode()).encode()
+                                       ).hexdigest()
+    row["series"] = {k: s[k] for k in ("depth", "tip_resistance", "sleeve_friction")}
+    row["results"] = os.fspath(path)
+    return row

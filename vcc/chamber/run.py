@@ -273,7 +273,10 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
     if lead:
         meta = {"ranks": sim.domain.size, "particles": sim.n_global, "checksum": summary["checksum"],
                 "interrupted": int(interrupted),
-                "checkpoint": final if "final_checkpoint" in summary else "not written"}
+                "checkpoint": final if "final_checkpoint" in summary else "not written",
+                # the wall time of this run up to its results [s] (a resumed run: since the resume, from
+                # resumed_from); a study's summary reads both from here
+                "wall_seconds": time.perf_counter() - t0, "resumed_from": ck_path or ""}
         try:
             guarded_write(results, write_results, results, job, consolidation=dict(report["consolidation"]),
                           penetration=pr, steady=steady, correlation=corr, fields=pr.fields, snapshots=snapshots,

@@ -2,6 +2,7 @@
 
     vcc run [JOB]          a chamber job end to end (vcc.chamber.run): generate, consolidate, penetrate, results, pictures;
                            no JOB: the embedded small chamber; ``vcc run demo``: pour and settle ~2,000 spheres
+    vcc study STUDY.toml   a base job and a matrix of cases, run one after another (vcc.chamber.study); --slurm
     vcc check JOB          validate a job; particle count, memory, time estimate
     vcc consolidate JOB    generate and consolidate only
     vcc bench [...]        the standard benchmark (vcc.tools.bench), one JSON object on stdout; --lammps: side by side
@@ -26,6 +27,7 @@ from vcc.cli.common import DEFAULT_PACKING  # noqa: F401  (where `vcc bench` loo
 # not pay for matplotlib, and `vcc --help` for numba.
 COMMANDS = {
     "run": ("vcc.cli.run", "run a chamber job end to end (no JOB: the embedded small chamber)"),
+    "study": ("vcc.cli.study", "run a study: a base job and a matrix or list of cases (--slurm: a job array)"),
     "check": ("vcc.cli.check", "validate a job file; print particles, memory, dt and time estimate"),
     "consolidate": ("vcc.cli.consolidate", "generate a job's specimen and consolidate it (BC1-BC4)"),
     "bench": ("vcc.cli.bench", "time the standard benchmark; one JSON object on stdout"),
