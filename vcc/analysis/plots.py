@@ -177,12 +177,19 @@ def plot_case_values(path, labels, values, errors=None, bands=None, marks=None, 
     ax = fig.subplots()
     y = np.arange(n)
     first = True
+    finite = [float(v) for v in values if math.isfinite(v)] + [float(b) for bd in (bands or []) for b in bd
+                                                               if math.isfinite(float(b))]
+    reach = 1.3 * max(finite) if finite else 1.0      # where a one-sided band is drawn to
     for k, band in enumerate(bands or []):
         lo, hi = (float(b) for b in band)
-        if math.isfinite(lo) and math.isfinite(hi):
-            ax.fill_betweenx([k - 0.35, k + 0.35], lo / scale, hi / scale, color="tab:orange", alpha=0.35, lw=0,
-                             gid=f"band:{labels[k]}", label="reference band" if first else None)
-            first = False
+        if not (math.isfinite(lo) or math.isfinite(hi)):
+            continue
+        one_sided = not (math.isfinite(lo) and math.isfinite(hi))
+        lo, hi = (lo if math.isfinite(lo) else 0.0), (hi if math.isfinite(hi) else reach)
+        ax.fill_betweenx([k - 0.35, k + 0.35], lo / scale, hi / scale, color="tab:orange", alpha=0.35, lw=0,
+                         hatch="//" if one_sided else None, gid=f"band:{labels[k]}",
+                         label="reference band (hatched: one-sided)" if first else None)
+        first = False
     if marks is not None:
         m = _vector("marks", marks, n)
         ok = np.isfinite(m)

@@ -17,7 +17,8 @@ A study file (TOML; ``studies/<name>/study.toml``)::
     [[case]]                                 # OR explicit cases (not both)
     name = "bc1_122"                         # optional (default: from the values); a safe file name
     group = "BC1"                            # optional: the profile axis (default: group_by's value, or "all")
-    reference_qc = ["19 MPa", "21 MPa"]      # optional: the reference band of the steady qc [Pa]
+    reference_qc_low = "19 MPa"              # optional: the reference band of the steady qc [Pa]; either
+    reference_qc_high = "21 MPa"             #   bound alone is a one-sided band (qc >= low, qc <= high)
     reference_note = "where the band comes from"
     "boundary.bc" = "BC1"                    # every other key is a dotted job key (or a [case.boundary] table)
 
@@ -65,7 +66,7 @@ __all__ = ["Case", "Study", "load_study", "study_from_dict", "case_folder", "cas
            "write_summary", "write_slurm", "SUMMARY_COLUMNS"]
 
 _TOP = ("name", "description", "base", "group_by", "common", "matrix", "case")
-_CASE_OWN = ("name", "group", "reference_qc", "reference_note")
+_CASE_OWN = ("name", "group", "reference_qc_low", "reference_qc_high", "reference_note")
 
 
 @dataclass(frozen=True)
@@ -75,8 +76,10 @@ class _CaseKeys(Section):
     SECTION = "case"
     name: str | None = setting("str", None, doc="case name (a safe file name; default: from its values)")
     group: str | None = setting("str", None, doc="profile axis of the case (default: group_by's value or 'all')")
-    reference_qc: tuple | None = setting("list:pressure", None, doc="reference band of the steady qc, "
-                                         "[low, high] [Pa]", gt=0.0)
+    reference_qc_low: float | None = setting("pressure", None, doc="reference band of the steady qc: low [Pa]",
+                                             gt=0.0)
+    reference_qc_high: float | None = setting("pressure", None, doc="reference band of the steady qc: high [Pa]",
+                                              gt=0.0)
     reference_note: str = setting("str", "", doc="where the reference band comes from")
 
 
@@ -87,7 +90,7 @@ class Case:
     name: str
     overrides: tuple            # ((dotted key, TOML value), ...), [common] first, in file order
     group: str
-    reference_qc: tuple | None  # (low, high) [Pa]
+    reference_qc: tuple | None  # (low, high) [Pa]; one bound may be NaN (a one-sided band)
     reference_note: str
     job: Job = field(compare=False, repr=False)
 
@@ -196,10 +199,10 @@ def _explicit_cases(cases) -> list:
             keys = _CaseKeys(**vals)
         except JobError as exc:
             raise JobError(f"{where}.{exc.key}", f"{where}: {exc}") from None
-        if keys.reference_qc is not None and (len(keys.reference_qc) != 2
-                                              or not keys.reference_qc[0] <= keys.reference_qc[1]):
-            raise _bad(f"{where}.reference_qc", entry["reference_qc"], "[low, high] with low <= high, "
-                       "e.g. ['19 MPa', '21 MPa']")
+        lo, hi = keys.reference_qc_low, keys.reference_qc_high
+        if lo is not None and hi is not None and not lo <= hi:
+            raise _bad(f"{where}.reference_qc_high", entry["reference_qc_high"],
+                       f"must be >= {where}.reference_qc_low = {entry['reference_qc_low']!r}")
         ov = _flatten({k: v for k, v in entry.items() if k not in _CASE_OWN})
         for key, _ in ov:
             _check_job_key(where, key)
@@ -289,7 +292,10 @@ def study_from_dict(data: dict, path, ranks: int = 1) -> Study:
         except ValueError as exc:
             raise JobError("", f"study {name!r}, {where} ({cname!r}): {exc}") from None
         group = own.group or (str(_value_of(job, group_by)) if group_by else "all")
-        cases.append(Case(name=cname, overrides=overrides, group=group, reference_qc=own.reference_qc,
+        band = None
+        if own.reference_qc_low is not None or own.reference_qc_high is not None:
+            band = tuple(math.nan if v is None else v for v in (own.reference_qc_low, own.reference_qc_high))
+        cases.append(Case(name=cname, overrides=overrides, group=group, reference_qc=band,
                           reference_note=own.reference_note, job=job))
     return Study(name=name, description=data.get("description", ""), path=path, base=base, group_by=group_by,
                  common=common, keys=tuple(keys), cases=tuple(cases))
@@ -361,7 +367,6 @@ def run_study(study: Study, out_dir, summary_dir=None, *, pictures: bool = True,
         progress = progress_factory() if progress_factory is not None else None
         summary = run_job(case.job, case_folder(out_dir, case), domain=make_domain(None), progress=progress,
                           verbose=lead and verbose, pictures=pictures, resume=resume, watchdog=watchdog)
-        status[case.name] = case_status(out_dir, case) if lead else status[case.name]
         if lead:
             st = summary.get("steady", {})
             if verbose and "qc" in st:
@@ -379,8 +384,8 @@ def run_study(study: Study, out_dir, summary_dir=None, *, pictures: bool = True,
                 print(f"{head}: error: {e}", flush=True)
     if lead:
         write_summary(study, out_dir, summary_dir, verbose=verbose)
-        status = {c.name: case_status(out_dir, c) for c in study.cases}
-    world.barrier()
+    world.barrier()      # rank 0 has written every results file: every rank reads the same status
+    status = {c.name: case_status(out_dir, c) for c in study.cases}
     return {"status": status, "interrupted": stopped}
 
 
@@ -405,8 +410,8 @@ SUMMARY_COLUMNS = (
     ("tip_contacts", "1", "grains on the cone tip (steady mean)"),
     ("inertial_number", "1", "inertial number of the penetration"),
     ("qc_correlation", "Pa", "Ticino chamber correlation at the consolidated state (vcc run's)"),
-    ("reference_low", "Pa", "the study's reference band of qc: low"),
-    ("reference_high", "Pa", "the study's reference band of qc: high"),
+    ("reference_low", "Pa", "the study's reference band of qc: low (NaN: none)"),
+    ("reference_high", "Pa", "the study's reference band of qc: high (NaN: none)"),
     ("percent_off", "%", "distance of qc from the reference band, per cent of the nearer edge (0 inside)"),
     ("zone_1990", "1", "Robertson (1990) zone of the steady point"),
     ("Ic", "1", "soil-behaviour-type index of the steady point"),
@@ -422,7 +427,7 @@ def _percent_off(qc: float, band) -> float:
     if band is None or not math.isfinite(qc):
         return float("nan")
     lo, hi = band
-    if qc < lo:
+    if qc < lo:         # a NaN bound compares False: a one-sided band
         return 100.0 * (qc - lo) / lo
     if qc > hi:
         return 100.0 * (qc - hi) / hi

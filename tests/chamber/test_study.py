@@ -1,0 +1,292 @@
+"""`vcc study STUDY.toml` (vcc.chamber.study): every case checked before any runs, the cases run one after another,
+done ones skipped, an interrupted one resumed from its checkpoint to the same bits, the summary read from each
+case's results file, the --slurm job array, and the ENEL-ISMES validation study of issue #14 §2."""
+import csv
+import os
+import subprocess
+import sys
+import time
+
+import h5py
+import numpy as np
+import pytest
+
+from harness import DATA, ENV, REPO, mpi_cmd
+
+from vcc.chamber.job import dumps_job, load_job
+from vcc.chamber.preflight import job_digest
+from vcc.chamber.results import read_case_row, read_series
+from vcc.chamber.study import load_study
+from vcc.units import JobError
+
+TINY_STUDY = DATA / "tiny_study.toml"
+TINY = DATA / "tiny_chamber.toml"
+ENEL = REPO / "studies" / "enel_ismes" / "study.toml"
+CASES = ("100kPa_50kPa", "150kPa_60kPa")
+
+
+def vcc_study(*args, ranks=1, timeout=600):
+    cmd = mpi_cmd(ranks, sys.executable, "-m", "vcc.cli.main", "study", *map(str, args))
+    t0 = time.perf_counter()
+    proc = subprocess.run(cmd, capture_output=True, text=True, timeout=timeout, env=ENV, cwd=REPO)
+    return proc, time.perf_counter() - t0
+
+
+def read_rows(path):
+    lines = [ln for ln in path.read_text().splitlines() if not ln.startswith("#")]
+    return list(csv.DictReader(lines))
+
+
+def study_text(cases: str, base=TINY, extra: str = "") -> str:
+    """A study of the tiny chamber with the given [[case]] / [matrix] text."""
+    return f'name = "s"\nbase = "{base}"\n{extra}\n{cases}\n'
+
+
+# =========================================================================================================
+# bad input: refused before any case runs, naming the case, the key, the value and what is allowed
+# =========================================================================================================
+def five_cases(last: str) -> str:
+    ok = "".join(f'[[case]]\nname = "c{i}"\n"boundary.sigma_v" = "{100 + 10 * i} kPa"\n\n' for i in range(4))
+    return ok + f'[[case]]\nname = "c4"\n{last}\n'
+
+
+def refused(tmp_path, text):
+    """(exit code, stderr) of `vcc study` on ``text``; nothing may have been made under --out."""
+    p = tmp_path / "study.toml"
+    p.write_text(text)
+    out = tmp_path / "out"
+    proc, seconds = vcc_study(p, "--out", out, "--summary", tmp_path / "summary")
+    assert not out.exists() and not (tmp_path / "summary").exists(), "a refused study must make nothing"
+    assert seconds < 60
+    return proc.returncode, proc.stderr
+
+
+def test_a_typo_in_case_5_fails_before_any_case_runs(tmp_path):
+    rc, err = refused(tmp_path, study_text(five_cases('"boundary.bcc" = "BC3"')))
+    assert rc == 2
+    assert "case[4].boundary.bcc" in err and "did you mean 'bc'" in err, err
+
+
+def test_a_bad_value_in_case_5_names_the_key_the_value_and_what_is_allowed(tmp_path):
+    rc, err = refused(tmp_path, study_text(five_cases('"boundary.bc" = "BC5"')))
+    assert rc == 2
+    assert "case[4] ('c4')" in err and "key 'boundary.bc' = 'BC5'" in err and "allowed values are 'BC1'" in err, err
+
+
+def test_a_case_the_job_checks_refuse_is_refused_with_its_key(tmp_path):
+    # the penetration deeper than the chamber (a cross-check of the job, not of one key)
+    rc, err = refused(tmp_path, study_text(five_cases('"cone.depth" = "0.3 m"')))
+    assert rc == 2 and "cone.depth" in err and "chamber.height" in err, err
+    # a unit of the wrong dimension, in a matrix
+    rc, err = refused(tmp_path, study_text('[matrix]\n"cone.depth" = ["2 cm", "2 kPa"]'))
+    assert rc == 2 and "cone.depth" in err and "'2 kPa'" in err and "length" in err, err
+
+
+def test_study_keys_are_checked(tmp_path):
+    p = tmp_path / "s.toml"
+
+    def load(text):
+        p.write_text(text)
+        return load_study(p)
+
+    with pytest.raises(JobError, match="exactly one of"):
+        load(study_text('[matrix]\n"boundary.bc" = ["BC1"]\n[[case]]\nname = "a"'))
+    with pytest.raises(JobError, match="exactly one of"):
+        load(study_text(""))
+    with pytest.raises(JobError, match=r"unknown key 'bases'.*did you mean 'base'"):
+        load('name = "s"\nbases = "x"\n')
+    with pytest.raises(JobError, match="base job file"):
+        load(study_text('[matrix]\n"boundary.bc" = ["BC1"]', base=tmp_path / "nope.toml"))
+    with pytest.raises(JobError, match=r"matrix.boundary.sigma_v,boundary.sigma_h\[1\].*a list of 2 values"):
+        load(study_text('[matrix]\n"boundary.sigma_v,boundary.sigma_h" = [["100 kPa", "50 kPa"], ["90 kPa"]]'))
+    with pytest.raises(JobError, match=r"unknown key 'matrix.boundry.bc'"):
+        load(study_text('[matrix]\n"boundry.bc" = ["BC1"]'))
+    with pytest.raises(JobError, match=r"case\[1\].name.*'a'.*must differ"):
+        load(study_text('[[case]]\nname = "a"\n[[case]]\nname = "a"'))
+    with pytest.raises(JobError, match=r"case\[0\].reference_qc_high.*must be >= "):
+        load(study_text('[[case]]\nreference_qc_low = "20 MPa"\nreference_qc_high = "19 MPa"'))
+    with pytest.raises(JobError, match=r"case\[0\].reference_qc_low.*missing unit"):
+        load(study_text('[[case]]\nreference_qc_low = 20'))
+    with pytest.raises(JobError, match=r"case\[0\].name.*safe file name"):
+        load(study_text('[[case]]\nname = "../x"'))
+
+
+def test_a_matrix_is_the_product_of_its_keys_and_zipped_keys_go_together(tmp_path):
+    p = tmp_path / "s.toml"
+    p.write_text(study_text('[matrix]\n"boundary.bc" = ["BC1", "BC3"]\n'
+                            '"boundary.sigma_v,boundary.sigma_h" = [["100 kPa", "50 kPa"], ["150 kPa", "60 kPa"], '
+                            '["200 kPa", "80 kPa"]]', extra='group_by = "boundary.bc"\n[common]\n'
+                            '"cone.depth" = "0.03 m"'))
+    s = load_study(p)
+    assert len(s.cases) == 6 and len({c.name for c in s.cases}) == 6
+    got = [(c.job.boundary.bc, c.job.boundary.sigma_v, c.job.boundary.sigma_h) for c in s.cases]
+    assert got == [(bc, sv, sh) for bc in ("BC1", "BC3") for sv, sh in ((1e5, 5e4), (1.5e5, 6e4), (2e5, 8e4))]
+    assert all(c.job.cone.depth == 0.03 for c in s.cases)                 # [common] in every case
+    assert [c.group for c in s.cases] == ["BC1"] * 3 + ["BC3"] * 3
+    assert s.keys == ("boundary.bc", "boundary.sigma_v", "boundary.sigma_h")
+    # everything else is the base job's
+    base = load_job(TINY)
+    assert all(c.job.contact == base.contact and c.job.sand == base.sand for c in s.cases)
+
+
+# =========================================================================================================
+# the ENEL-ISMES validation study (issue #14 §2): it loads, and --slurm lists every case; it is not run here
+# =========================================================================================================
+def test_the_enel_ismes_study_is_the_validation_matrix():
+    s = load_study(ENEL)
+    byname = {c.name: c for c in s.cases}
+    assert len(s.cases) == 7
+    want = {("BC1", 122e3, 54e3), ("BC1", 212e3, 88e3), ("BC1", 313e3, 133e3),
+            ("BC3", 122e3, 54e3), ("BC3", 212e3, 88e3), ("BC3", 313e3, 133e3)}
+    sectors = [c for c in s.cases if abs(np.degrees(c.job.chamber.sector) - 90.0) < 1e-9]
+    assert {(c.job.boundary.bc, c.job.boundary.sigma_v, c.job.boundary.sigma_h) for c in sectors} == want
+    full = [c for c in s.cases if abs(np.degrees(c.job.chamber.sector) - 360.0) < 1e-9]
+    assert [(c.job.boundary.bc, c.job.boundary.sigma_v) for c in full] == [("BC1", 122e3)]
+    base = load_job(REPO / "jobs" / "enel_ismes_bc1_122.toml")
+    for c in s.cases:        # the seeds' VCC setup, unchanged but for the overrides
+        j = c.job
+        assert (j.sand, j.zones, j.shape, j.contact, j.cone, j.run) == (base.sand, base.zones, base.shape,
+                                                                         base.contact, base.cone, base.run)
+    # the reference bands of issue #14 §2 / REFERENCE §7 [MPa]: BC1 two-sided, BC3 one-sided (>= field)
+    bands = {n: tuple(v / 1e6 for v in c.reference_qc) for n, c in byname.items()}
+    assert bands["bc1_122"] == bands["bc1_122_360deg"] == (19, 21)
+    assert bands["bc1_212"] == (24, 28) and bands["bc1_313"] == (29, 34)
+    for n, lo in (("bc3_122", 32), ("bc3_212", 40), ("bc3_313", 48)):
+        assert bands[n][0] == lo and np.isnan(bands[n][1])
+    assert {c.group for c in s.cases} == {"BC1", "BC3"}
+
+
+def test_slurm_writes_a_job_array_of_every_case_and_runs_nothing(tmp_path):
+    out = tmp_path / "out"
+    proc, seconds = vcc_study(ENEL, "--slurm", "--out", out, "--summary", tmp_path / "summary")
+    assert proc.returncode == 0, proc.stderr
+    script = (out / "enel_ismes_slurm.sh").read_text()
+    s = load_study(ENEL)
+    assert f"#SBATCH --array=0-{len(s.cases) - 1}" in script
+    assert "mpirun vcc run" in script and "--resume" in script and "sbatch" in proc.stdout
+    for c in s.cases:
+        assert c.name in script
+        job_file = out / c.name / f"{c.name}.toml"
+        assert load_job(job_file) == c.job            # the resolved job, through the one TOML writer
+    assert not list(out.rglob("*.h5")) and not (tmp_path / "summary").exists()
+    assert seconds < 60
+
+
+# =========================================================================================================
+# end to end: two cases of a 492-grain chamber
+# =========================================================================================================
+@pytest.fixture(scope="module")
+def ran(tmp_path_factory):
+    root = tmp_path_factory.mktemp("study")
+    out, summ = root / "out", root / "summary"
+    proc, seconds = vcc_study(TINY_STUDY, "--out", out, "--summary", summ, "--no-pictures", "--quiet")
+    assert proc.returncode == 0, proc.stdout[-3000:] + proc.stderr[-3000:]
+    print(f"tiny study, 2 cases: {seconds:.1f} s")
+    return out, summ, proc, seconds
+
+
+@pytest.mark.slow
+def test_the_summary_rows_are_each_cases_results(ran):
+    out, summ, proc, _ = ran
+    rows = read_rows(summ / "tiny_study_summary.csv")
+    assert [r["case"] for r in rows] == list(CASES) and all(r["status"] == "done" for r in rows)
+    with h5py.File(summ / "tiny_study_summary.h5") as h:
+        hq = h["cases/qc"][()]
+        assert h["cases/qc"].attrs["unit"] == "Pa"
+        assert [x.decode() if isinstance(x, bytes) else x for x in h["cases/case"][()]] == list(CASES)
+    for k, (row, name) in enumerate(zip(rows, CASES)):
+        path = out / name / f"{name}_results.h5"
+        s = read_series(path)
+        st = s["steady"]
+        # the overrides as written, and the job that ran is the base job with them
+        job = load_study(TINY_STUDY).cases[k].job
+        assert (row["boundary.sigma_v"], row["boundary.sigma_h"]) == [("100 kPa", "50 kPa"), ("150 kPa", "60 kPa")][k]
+        assert job.boundary.sigma_v == (100e3, 150e3)[k] and job.chamber.diameter == 0.08
+        with h5py.File(path) as f:
+            assert f.attrs["job_toml"] == dumps_job(job)
+            ws = {w: float(v[()]) for w, v in f["consolidation/wall_stress_Pa"].items()}
+            assert row["checksum"] == f.attrs["checksum"] and int(row["ranks [1]"]) == f.attrs["ranks"] == 1
+            assert float(row["inertial_number [1]"]) == f["penetration"].attrs["inertial_number"]
+            assert float(row["wall_seconds [s]"]) == f.attrs["wall_seconds"] > 0
+        for col, value in (("qc [Pa]", st["qc"]), ("fs [Pa]", st["fs"]), ("friction_ratio [%]", st["friction_ratio"]),
+                           ("depth_from [m]", st["depth_from"]), ("depth_to [m]", st["depth_to"]),
+                           ("tip_contacts [1]", st["tip_contacts"]),
+                           ("porosity [1]", s["consolidation"]["porosity"]),
+                           ("relative_density [1]", s["consolidation"]["relative_density"]),
+                           ("sigma_v [Pa]", ws["top"]), ("sigma_v_bottom [Pa]", ws["bottom"]),
+                           ("sigma_h [Pa]", ws["ring0"] if "ring0" in ws else np.mean([v for w, v in ws.items()
+                                                                                      if w.startswith("ring")]))):
+            assert float(row[col]) == value, col
+        assert hq[k] == st["qc"]
+        # the steady qc is the mean of the case's own series over the steady range (not a copied number)
+        sel = (s["depth"] >= st["depth_from"]) & (s["depth"] <= st["depth_to"])
+        assert float(row["qc [Pa]"]) == pytest.approx(s["tip_resistance"][sel].mean(), rel=1e-12)
+        # consolidated to the case's own stresses
+        assert float(row["sigma_v [Pa]"]) == pytest.approx(job.boundary.sigma_v, rel=0.02)
+        assert float(row["sigma_h [Pa]"]) == pytest.approx(job.boundary.sigma_h, rel=0.02)
+        assert read_case_row(path)["job_digest"] == job_digest(job)
+    for fig in ("profiles", "steady_qc", "robertson"):
+        p = summ / f"tiny_study_{fig}.png"
+        assert p.is_file() and p.stat().st_size > 5000, p
+    assert proc.stdout.count("running on 1 rank(s)") == 2 and "steady qc =" in proc.stdout
+
+
+@pytest.mark.slow
+def test_a_second_invocation_skips_the_done_cases(ran):
+    out, summ, _, first = ran
+    results = [out / n / f"{n}_results.h5" for n in CASES]
+    before = [p.stat().st_mtime_ns for p in results]
+    proc, seconds = vcc_study(TINY_STUDY, "--out", out, "--summary", summ, "--no-pictures", "--quiet")
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.count("skipped") == 2 and "running" not in proc.stdout and "resuming" not in proc.stdout
+    assert [p.stat().st_mtime_ns for p in results] == before            # nothing rerun
+    assert seconds < min(20.0, 0.5 * first), (seconds, first)
+    print(f"second invocation: {seconds:.1f} s (first {first:.1f} s)")
+
+
+@pytest.mark.slow
+def test_an_edited_study_is_refused_where_its_results_are_of_another_job(ran, tmp_path):
+    out, summ, _, _ = ran
+    p = tmp_path / "edited.toml"
+    p.write_text(TINY_STUDY.read_text().replace('base = "tiny_chamber.toml"', f'base = "{TINY}"')
+                 .replace('"cone.velocity" = "1 m/s"', '"cone.velocity" = "0.9 m/s"'))
+    proc, _ = vcc_study(p, "--out", out, "--summary", tmp_path)
+    assert proc.returncode == 2 and "hold results of a different job" in proc.stderr, proc.stderr
+
+
+@pytest.mark.slow
+@pytest.mark.mpi
+def test_two_ranks_agree_on_the_done_cases_and_rank_0_alone_prints(ran):
+    """Under `mpiexec -n 2` every rank sees the same status, skips the same cases and exits 0; rank 0 alone
+    prints and writes. (Running a case on 2 ranks is run_job's, tested bit for bit in test_run_job.py; a
+    2-rank run of one tiny-study case took 259 s here with the machine shared, too long for the suite.)"""
+    out, summ, _, _ = ran
+    proc, seconds = vcc_study(TINY_STUDY, "--out", out, "--summary", summ, "--no-pictures", "--quiet", ranks=2,
+                              timeout=300)
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert proc.stdout.count("skipped") == 2 and proc.stdout.count("vcc study: 2 done") == 1, proc.stdout
+    proc, _ = vcc_study(TINY_STUDY, "--out", out, "--ranks-note", ranks=2, timeout=300)
+    assert proc.returncode == 0 and proc.stdout.count("each case on 2 rank(s)") == 1, proc.stdout
+    print(f"2 ranks, both cases done: {seconds:.1f} s")
+
+
+@pytest.mark.slow
+def test_an_interrupted_case_resumes_from_its_checkpoint_to_the_same_bits(ran):
+    """The last case's results are removed (as if the run had been killed after its last checkpoint): the
+    next invocation skips the first case, resumes the second from its newest checkpoint (not from the
+    start) and ends with the state of the uninterrupted run."""
+    out, summ, _, _ = ran
+    name = CASES[1]
+    folder = out / name
+    before = read_case_row(folder / f"{name}_results.h5")
+    os.remove(folder / f"{name}_results.h5")
+    os.remove(folder / f"{name}_final.h5")
+    assert list(folder.glob(f"{name}_checkpoint_*.h5")), "the case must have left checkpoints"
+    rows = read_rows(summ / "tiny_study_summary.csv")
+    proc, _ = vcc_study(TINY_STUDY, "--out", out, "--summary", summ, "--no-pictures", "--quiet")
+    assert proc.returncode == 0, proc.stdout[-2000:] + proc.stderr[-3000:]
+    assert proc.stdout.count("skipped") == 1 and "resuming from its newest checkpoint" in proc.stdout
+    assert "vcc run: resuming from" in proc.stdout and "stage penetrat" in proc.stdout, proc.stdout
+    after = read_case_row(folder / f"{name}_results.h5")
+    assert after["checksum"] == before["checksum"] and after["qc"] == before["qc"]
+    assert read_rows(summ / "tiny_study_summary.csv")[1]["checksum"] == rows[1]["checksum"]
