@@ -525,3 +525,25 @@ def test_cli_non_utf8_cpt_is_refused_naming_the_file(tmp_path, capsys):
     assert robertson_cli.main([str(f), "--out", str(tmp_path / "o")]) == 2
     err = capsys.readouterr().err
     assert str(f) in err and "UTF-8" in err
+
+
+def test_chart_points_one_marker_per_run(tmp_path):
+    """The study's chart: each run's steady point where classify_arrays puts it, one labelled marker each."""
+    import matplotlib.pyplot as plt
+
+    pts = {k: r.classify_arrays(np.array([0.1]), np.array([q]), np.array([f]), sigma_v0=np.array([122e3]),
+                                sigma_v0_eff=np.array([122e3])) for k, q, f in (("a", 20e6, 100e3), ("b", 30e6, 150e3))}
+    closed = plt.close
+    figs = []
+    plt.close = lambda fig=None: figs.append(fig)      # keep the figure to read its points
+    try:
+        png = r.plot_chart_points(pts, tmp_path / "pts.png", title="t")
+    finally:
+        plt.close = closed
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    ax90, ax86 = figs[0].axes[:2]
+    got = {c.get_label(): c.get_offsets()[0] for c in ax86.collections if c.get_label() in pts}
+    assert got["b"][0] == pytest.approx(0.5) and got["b"][1] == pytest.approx(30.0)    # Rf [%], qt [MPa]
+    got = {c.get_label(): c.get_offsets()[0] for c in ax90.collections if c.get_label() in pts}
+    assert got["a"][1] == pytest.approx(pts["a"]["Qtn"][0]) and got["a"][0] == pytest.approx(pts["a"]["Fr"][0])
+    closed(figs[0])

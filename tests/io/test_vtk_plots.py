@@ -257,3 +257,36 @@ def test_stress_maps_slice_and_series(tmp_path):
     assert fig.axes[0].get_ylabel() == "top plate [Pa]"
     with pytest.raises(ValueError, match="columns"):
         plot_series(tmp_path / "s.png", t, {})
+
+
+def test_study_profiles_one_row_per_group_one_line_per_run(tmp_path):
+    from vcc.analysis.plots import plot_profile_groups
+    d = np.linspace(0.0, 0.1, 50)
+    groups = {"BC1": [("a", d, 1e6 * (1 + d), 1e3 * d), ("b", d, 2e6 * (1 + d), 2e3 * d)],
+              "BC3": [("c", d, 3e6 * np.ones_like(d), 3e3 * np.ones_like(d))]}
+    fig = plot_profile_groups(tmp_path / "p.png", groups)
+    axes = fig.axes
+    assert len(axes) == 4 and (tmp_path / "p.png").stat().st_size > 5000
+    lines = {ln.get_gid(): ln for ax in axes for ln in ax.lines}
+    assert set(lines) == {"qc:a", "qc:b", "qc:c", "fs:a", "fs:b", "fs:c"}
+    np.testing.assert_allclose(lines["qc:b"].get_xdata(), 2 * (1 + d))          # MPa
+    np.testing.assert_allclose(lines["fs:c"].get_xdata(), 3.0)                  # kPa
+    assert lines["qc:c"] in axes[2].lines and axes[0].yaxis_inverted()         # BC3 is the second row
+    with pytest.raises(ValueError, match="at least one group"):
+        plot_profile_groups(tmp_path / "q.png", {})
+
+
+def test_case_values_beside_two_and_one_sided_bands(tmp_path):
+    from vcc.analysis.plots import plot_case_values
+    fig = plot_case_values(tmp_path / "v.png", ["a", "b", "c"], [20e6, 35e6, math.nan], [1e6, 2e6, math.nan],
+                           bands=[(19e6, 21e6), (32e6, math.nan), (math.nan, math.nan)],
+                           marks=[21.2e6, math.nan, math.nan])
+    ax = fig.axes[0]
+    bands = {c.get_gid(): c for c in ax.collections if (c.get_gid() or "").startswith("band:")}
+    assert set(bands) == {"band:a", "band:b"}                    # c has none; NaN values are not drawn
+    xa = bands["band:a"].get_paths()[0].vertices[:, 0]
+    assert xa.min() == pytest.approx(19.0) and xa.max() == pytest.approx(21.0)
+    xb = bands["band:b"].get_paths()[0].vertices[:, 0]
+    assert xb.min() == pytest.approx(32.0) and xb.max() > 35.0   # one-sided: from 32 MPa beyond the values
+    marks = [ln for ln in ax.lines if ln.get_gid() == "marks"][0]
+    assert list(marks.get_xdata()) == [pytest.approx(21.2)]
