@@ -2,6 +2,7 @@
 done ones skipped, an interrupted one resumed from its checkpoint to the same bits, the summary read from each
 case's results file, the --slurm job array, and the ENEL-ISMES validation study of issue #14 §2."""
 import csv
+import math
 import os
 import subprocess
 import sys
@@ -129,6 +130,16 @@ def test_a_matrix_is_the_product_of_its_keys_and_zipped_keys_go_together(tmp_pat
     assert all(c.job.contact == base.contact and c.job.sand == base.sand for c in s.cases)
 
 
+def test_per_cent_off_the_band_is_from_its_nearer_edge():
+    from vcc.chamber.study import _percent_off
+    assert _percent_off(22e6, (19e6, 21e6)) == pytest.approx(100 / 21)
+    assert _percent_off(18e6, (19e6, 21e6)) == pytest.approx(-100 / 19)
+    assert _percent_off(20e6, (19e6, 21e6)) == 0.0
+    assert _percent_off(30e6, (32e6, math.nan)) == pytest.approx(-6.25)       # one-sided: qc >= 32 MPa
+    assert _percent_off(50e6, (32e6, math.nan)) == 0.0
+    assert math.isnan(_percent_off(20e6, None)) and math.isnan(_percent_off(math.nan, (1.0, 2.0)))
+
+
 # =========================================================================================================
 # the ENEL-ISMES validation study (issue #14 §2): it loads, and --slurm lists every case; it is not run here
 # =========================================================================================================
@@ -168,6 +179,8 @@ def test_slurm_writes_a_job_array_of_every_case_and_runs_nothing(tmp_path):
         assert c.name in script
         job_file = out / c.name / f"{c.name}.toml"
         assert load_job(job_file) == c.job            # the resolved job, through the one TOML writer
+        # ... and the very job: `vcc study --out OUT` afterwards takes the array's results as done
+        assert job_digest(load_job(job_file)) == job_digest(c.job)
     assert not list(out.rglob("*.h5")) and not (tmp_path / "summary").exists()
     assert seconds < 60
 

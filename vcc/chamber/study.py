@@ -291,7 +291,10 @@ def study_from_dict(data: dict, path, ranks: int = 1) -> Study:
             raise JobError(exc.key, f"study {name!r}, {where} ({cname!r}): {exc}") from None
         except ValueError as exc:
             raise JobError("", f"study {name!r}, {where} ({cname!r}): {exc}") from None
-        group = own.group or (str(_value_of(job, group_by)) if group_by else "all")
+        # the group as the study writes it ('122 kPa'), else as the base job holds it
+        written = dict(overrides).get(group_by) if group_by else None
+        group = own.group or (str(written if written is not None else _value_of(job, group_by)) if group_by
+                              else "all")
         band = None
         if own.reference_qc_low is not None or own.reference_qc_high is not None:
             band = tuple(math.nan if v is None else v for v in (own.reference_qc_low, own.reference_qc_high))
