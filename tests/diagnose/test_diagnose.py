@@ -272,11 +272,12 @@ def _small_job(**boundary):
     return replace(job, boundary=replace(job.boundary, **boundary)) if boundary else job
 
 
-def _cpt_measured(job, name, rng, rel_noise=0.01):
+def _cpt_measured(job, name, rng, rel_noise=0.01, **stated):
+    """'Measured' CPT from cpt_double at ``job``; the file states sigma_v, sigma_h, BC1 and ``stated``."""
     depth, qc, fs = cpt_double(job)
     r = np.random.default_rng(rng)
     keep = depth > 0.03
-    c = ms.CPTConditions(sigma_v=job.boundary.sigma_v, sigma_h=job.boundary.sigma_h, bc=1)
+    c = ms.CPTConditions(sigma_v=job.boundary.sigma_v, sigma_h=job.boundary.sigma_h, bc=1, **stated)
     return ms.MeasuredCPT(name=name, depth=depth[keep], qc=qc[keep] * (1 + rel_noise * r.normal(size=keep.sum())),
                           fs=fs[keep] * (1 + rel_noise * r.normal(size=keep.sum())), conditions=c, synthetic=True)
 
@@ -316,22 +317,31 @@ def test_cpt_words_against_the_ticino_reference():
 
 
 def test_cli_diagnose_cpt(tmp_path):
+    """Data made with BC3 in a file that states BC1 and a 1.2 m chamber (4x the job's 0.3 m: 16x the grains,
+    more than the model runs): BC3 contradicts the stated BC1, so it is offered only as a stand-in for the
+    larger chamber the model cannot honour, and named as that. Four repeats: the double's sample-to-sample
+    scatter is a random-phase wiggle whose size two repeats underestimate (here by ~4x in variance), which the
+    absolute test then rightly refuses to call noise."""
     base = _small_job()
     truth = replace(base, boundary=replace(base.boundary, bc="BC3"), run=replace(base.run, seed=3))
-    meas = _cpt_measured(truth, "bc3_like", 8)
+    meas = _cpt_measured(truth, "bc3_like", 8, chamber_diameter=1.2)
     f = ms.write_measured(meas, tmp_path / "m.csv")
     jobfile = tmp_path / "job.toml"
     jobfile.write_text(dumps_toml(base.to_dict()))
     rc = diagnose_cli.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o"), "--cpt-simulator",
-                  "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary"])
+                  "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary", "--repeats", "4"])
     assert rc == 0
     js = json.loads((tmp_path / "o" / "diagnosis.json").read_text())
     assert js["verdict"] == "cause" and js["cause"] == "lateral_boundary" and js["fitted"]["value"] == 3
+    assert js["fitted"]["role"] == "stand-in" and "stand-in for a chamber larger" in js["fitted"]["label"]
+    assert "stand-in" in js["summary"] and "chamber_diameter = 1.2" in js["summary"]
+    assert [c["status"] for c in js["conditions"]["bc3_like"] if c["name"] == "chamber_diameter"] == ["not honoured"]
     assert (tmp_path / "o" / "diagnosis.md").is_file() and (tmp_path / "o" / "extended_job.toml").is_file()
     # in the double, BC3 and a larger chamber both scale qc and fs alike: with both candidates the two must come
     # out on top with a low confidence (their sensitivity directions are parallel), not a confident pick
     rc = diagnose_cli.main([str(f), "--job", str(jobfile), "--out", str(tmp_path / "o3"), "--cpt-simulator",
-                  "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary,chamber_size"])
+                  "test_diagnose:cpt_double", "--candidates", "friction,lateral_boundary,chamber_size",
+                  "--repeats", "4"])
     js = json.loads((tmp_path / "o3" / "diagnosis.json").read_text())
     assert rc == 0 and js["confidence"] < 0.75, js["summary"]
     assert {r["name"] for r in js["ranking"][:2]} == {"lateral_boundary", "chamber_size"}

@@ -17,9 +17,10 @@ Metadata (``key = value [unit]``; the unit is optional for dimensionless keys; v
 * every file: ``type`` (``cpt`` | ``triaxial``), ``name``, ``sand``, ``synthetic`` (true/false: made by a
   correlation or a simulation rather than measured), ``source`` (free text).
 * CPT: ``sigma_v``, ``sigma_h`` [pressure, required], ``dr`` [-] (relative density as a fraction), ``bc``
-  (``BC1``..``BC4`` or 1..4), ``chamber_diameter``, ``cone_diameter`` [length].
+  (``BC1``..``BC4`` or 1..4), ``chamber_diameter``, ``cone_diameter`` [length], ``penetration_rate`` [velocity].
 * triaxial: ``confining_stress`` (alias ``sigma3``) [pressure, required], ``dr`` [-], ``porosity`` [-],
-  ``strain_rate`` [1/s], ``mean_rotation_band``, ``mean_rotation_outside`` [angle] (mean grain rotation inside /
+  ``strain_rate`` [1/s], ``specimen_height``, ``specimen_diameter`` [length], ``platen_friction`` [-] (sliding
+  friction of the end platens; 0 = lubricated), ``mean_rotation_band``, ``mean_rotation_outside`` [angle] (mean grain rotation inside /
   outside the shear band at the end of the test), ``mean_rotation_band_sd`` [angle] (its uncertainty).
 
 Columns (any order; names are case-insensitive; units in brackets, converted to SI):
@@ -88,8 +89,9 @@ _unit_factor = unit_factor
 # metadata key -> kind ('str', 'bool', 'bc', 'number' or a vcc.chamber.job dimension)
 _META_COMMON = {"type": "str", "name": "str", "sand": "str", "synthetic": "bool", "source": "str"}
 _META_CPT = {"sigma_v": "pressure", "sigma_h": "pressure", "dr": "number", "bc": "bc",
-             "chamber_diameter": "length", "cone_diameter": "length"}
+             "chamber_diameter": "length", "cone_diameter": "length", "penetration_rate": "velocity"}
 _META_TX = {"confining_stress": "pressure", "dr": "number", "porosity": "number", "strain_rate": "rate",
+            "specimen_height": "length", "specimen_diameter": "length", "platen_friction": "number",
             "mean_rotation_band": "angle", "mean_rotation_outside": "angle", "mean_rotation_band_sd": "angle"}
 _META_ALIASES = {"sigma3": "confining_stress", "sigma_3": "confining_stress"}
 # column name -> (canonical, kind)
@@ -115,6 +117,7 @@ class CPTConditions:
     sand: str = ""                        # sand name
     chamber_diameter: float | None = None  # [m]
     cone_diameter: float | None = None    # [m]
+    penetration_rate: float | None = None  # [m/s] cone velocity
 
     def __post_init__(self):
         for k in ("sigma_v", "sigma_h"):
@@ -125,10 +128,10 @@ class CPTConditions:
             raise ValueError(f"CPTConditions.dr = {self.dr!r}: must be a fraction in [0, 1]")
         if self.bc not in (1, 2, 3, 4):
             raise ValueError(f"CPTConditions.bc = {self.bc!r}: allowed 1, 2, 3, 4")
-        for k in ("chamber_diameter", "cone_diameter"):
+        for k in ("chamber_diameter", "cone_diameter", "penetration_rate"):
             v = getattr(self, k)
             if v is not None and not v > 0:
-                raise ValueError(f"CPTConditions.{k} = {v!r}: must be > 0 [m] or None")
+                raise ValueError(f"CPTConditions.{k} = {v!r}: must be > 0 [{'m/s' if 'rate' in k else 'm'}] or None")
 
     @property
     def rd(self) -> float | None:
@@ -147,6 +150,9 @@ class TriaxialConditions:
     porosity: float | None = None         # [-]
     strain_rate: float | None = None      # [1/s] axial strain rate
     sand: str = ""
+    specimen_height: float | None = None  # [m]
+    specimen_diameter: float | None = None  # [m]
+    platen_friction: float | None = None  # [-] sliding friction of the end platens (0: lubricated)
 
     def __post_init__(self):
         v = self.confining_stress
@@ -158,6 +164,19 @@ class TriaxialConditions:
             raise ValueError(f"TriaxialConditions.porosity = {self.porosity!r}: must be in (0, 1)")
         if self.strain_rate is not None and not self.strain_rate > 0:
             raise ValueError(f"TriaxialConditions.strain_rate = {self.strain_rate!r}: must be > 0 [1/s]")
+        for k in ("specimen_height", "specimen_diameter"):
+            v = getattr(self, k)
+            if v is not None and not v > 0:
+                raise ValueError(f"TriaxialConditions.{k} = {v!r}: must be > 0 [m] or None")
+        if self.platen_friction is not None and not 0.0 <= self.platen_friction <= 10.0:
+            raise ValueError(f"TriaxialConditions.platen_friction = {self.platen_friction!r}: must be in [0, 10]")
+
+    @property
+    def aspect_ratio(self) -> float | None:
+        """Specimen height / diameter [-] (None if either is unknown)."""
+        if self.specimen_height is None or self.specimen_diameter is None:
+            return None
+        return self.specimen_height / self.specimen_diameter
 
 
 def _float_array(name: str, owner: str, a, n: int | None = None, allow_nan: bool = False) -> np.ndarray:
@@ -437,7 +456,8 @@ def _loads(text: str, path="<string>", expect: str | None = None):
                                  sigma_h=_require(path, meta, "sigma_h", kind), dr=meta.get("dr"),
                                  bc=meta.get("bc", 1), sand=meta.get("sand", ""),
                                  chamber_diameter=meta.get("chamber_diameter"),
-                                 cone_diameter=meta.get("cone_diameter"))
+                                 cone_diameter=meta.get("cone_diameter"),
+                                 penetration_rate=meta.get("penetration_rate"))
         except MeasuredDataError:
             raise
         except ValueError as exc:
@@ -459,7 +479,10 @@ def _loads(text: str, path="<string>", expect: str | None = None):
         s3 = float(a["sigma3"][0]) if "sigma3" in a else float(p[0] - a["q"][0] / 3.0)
     try:
         cond = TriaxialConditions(confining_stress=s3, dr=meta.get("dr"), porosity=meta.get("porosity"),
-                                  strain_rate=meta.get("strain_rate"), sand=meta.get("sand", ""))
+                                  strain_rate=meta.get("strain_rate"), sand=meta.get("sand", ""),
+                                  specimen_height=meta.get("specimen_height"),
+                                  specimen_diameter=meta.get("specimen_diameter"),
+                                  platen_friction=meta.get("platen_friction"))
     except ValueError as exc:
         raise MeasuredDataError(path, None, None, str(exc)) from None
     try:
@@ -521,13 +544,16 @@ def write_measured(data: MeasuredCPT | MeasuredTriaxial, path, comments: tuple[s
         for k in ("chamber_diameter", "cone_diameter"):
             if getattr(c, k) is not None:
                 lines.append(f"# {k} = {_g(getattr(c, k))} [m]")
+        if c.penetration_rate is not None:
+            lines.append(f"# penetration_rate = {_g(c.penetration_rate)} [m/s]")
         cols = [("depth [m]", data.depth), ("qc [MPa]", data.qc / 1e6)]
         for k, unit, f in (("fs", "kPa", 1e3), ("qc_sd", "MPa", 1e6), ("fs_sd", "kPa", 1e3)):
             if getattr(data, k) is not None:
                 cols.append((f"{k} [{unit}]", getattr(data, k) / f))
     else:
         lines.append(f"# confining_stress = {_g(c.confining_stress / 1e3)} [kPa]")
-        for k, u in (("dr", ""), ("porosity", ""), ("strain_rate", " [1/s]")):
+        for k, u in (("dr", ""), ("porosity", ""), ("strain_rate", " [1/s]"), ("specimen_height", " [m]"),
+                     ("specimen_diameter", " [m]"), ("platen_friction", "")):
             if getattr(c, k) is not None:
                 lines.append(f"# {k} = {_g(getattr(c, k))}{u}")
         for k in ("mean_rotation_band", "mean_rotation_outside", "mean_rotation_band_sd"):

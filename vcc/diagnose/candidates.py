@@ -1,5 +1,18 @@
 """The candidate causes of a misfit (:data:`CANDIDATES`): one model parameter each, its physical range, how its
-sensitivity runs step it and why it would matter (see :mod:`vcc.diagnose.diagnosis`)."""
+sensitivity runs step it and why it would matter (see :mod:`vcc.diagnose.diagnosis`).
+
+Three kinds of candidate are kept apart (``Candidate.category``), in the registry and in the report:
+
+* ``'extension'``: a mechanism the model may lack (rolling resistance from the grains' sphericity, on a
+  free-rotation baseline). When the baseline already has it on, fitting it is a recalibration
+  (:meth:`Candidate.role`).
+* ``'recalibration'``: a parameter every run already has (sliding friction, contact stiffness, rate).
+* ``'condition'``: a condition of the test rather than of the sand (the chamber's lateral boundary, its size).
+  Each names the measured-file conditions it *is* (``condition``): when a file states that condition and the
+  model honours it, the candidate would contradict the file and is not offered; it may be offered only as a
+  named stand-in for another stated condition the model cannot honour (``stands_in_for``: BC3 as a stand-in
+  for a larger chamber). See :mod:`vcc.diagnose.conditions`.
+"""
 from __future__ import annotations
 
 import math
@@ -31,8 +44,15 @@ class Candidate:
     off_value: float | None = None
     on_value: float | None = None
     second: float | None = None   # second sensitivity run at value x second (default: the opposite step)
+    category: str = "recalibration"   # 'extension' | 'recalibration' | 'condition' (module doc)
+    condition: tuple = ()             # measured-file conditions this parameter is (a stated one excludes it)
+    stands_in_for: tuple = ()         # stated-but-not-honoured conditions it may stand in for
+    stand_in_words: str = ""          # how it stands in ('a rigid wall for a larger chamber')
 
     def __post_init__(self):
+        if self.category not in ("extension", "recalibration", "condition"):
+            raise ValueError(f"Candidate.category = {self.category!r}: allowed 'extension', 'recalibration', "
+                             "'condition'")
         if self.scale not in ("linear", "log", "ratio", "discrete"):
             raise ValueError(f"Candidate.scale = {self.scale!r}: allowed 'linear', 'log', 'ratio', 'discrete'")
         if self.scale == "ratio" and not (self.lower > 0 and self.step > 1.0 and (self.second or 0) > 0):
@@ -48,6 +68,14 @@ class Candidate:
         for k in self.kinds:
             if k not in ("triaxial", "cpt"):
                 raise ValueError(f"Candidate.kinds: {k!r} is not 'triaxial' or 'cpt'")
+
+    def role(self, baseline_value) -> str:
+        """'extension' when the baseline has the mechanism off (its value is ``off_value``), else the category
+        ('recalibration' for an extension already on)."""
+        if self.category == "extension":
+            return "extension" if self.off_value is not None and baseline_value == self.off_value else \
+                "recalibration"
+        return self.category
 
     def to_u(self, value: float) -> float:
         """Fit coordinate: the value ('linear', 'ratio'), its ln ('log') or its option index ('discrete')."""
@@ -105,7 +133,8 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
         "Particle shape: angular grains (low true sphericity psi) roll less; on spheres this is a rolling "
         "friction mu_r = a psi^b per grain (a = 0.1963, b = -8.982, Rorato et al. 2020) from the sand's "
         "sphericity distribution. Raises peak strength and dilation, cuts grain rotations in the shear band.",
-        ("triaxial", "cpt"), "linear", 0.0, 3.0, step=0.15, off_value=0.0, on_value=0.15),
+        ("triaxial", "cpt"), "linear", 0.0, 3.0, step=0.15, off_value=0.0, on_value=0.15,
+        category="extension"),
     Candidate(
         "friction", "mu", "-",
         "Interparticle sliding friction (mineralogy, surface roughness): raises peak and critical-state "
@@ -122,17 +151,20 @@ CANDIDATES: dict[str, Candidate] = {c.name: c for c in (
         "I = rate d / sqrt(p / rho) adds inertial (rate-dependent) stress, mu(I) = mu_s + (mu_2 - mu_s) / "
         "(1 + I_0 / I) ~ linear in I while I << I_0, and cuts dilation. Both sensitivity runs are faster "
         "than the baseline (x4, x16): slower runs cost more steps.",
-        ("triaxial", "cpt"), "ratio", 1.0e-6, 1.0e4, step=4.0, second=16.0),
+        ("triaxial", "cpt"), "ratio", 1.0e-6, 1.0e4, step=4.0, second=16.0,
+        condition=("strain_rate", "penetration_rate")),
     Candidate(
         "lateral_boundary", "bc", "-",
         "Lateral boundary of the chamber: BC1 (constant lateral stress) lets the sand yield outwards and lowers "
         "qc; BC3 (zero lateral strain, rigid wall) raises it; the size effect has opposite signs.",
-        ("cpt",), "discrete", 1.0, 3.0, options=(1, 3)),
+        ("cpt",), "discrete", 1.0, 3.0, options=(1, 3), category="condition", condition=("bc",),
+        stands_in_for=("chamber_diameter",), stand_in_words="a rigid lateral wall (BC3) as a stand-in for a "
+        "chamber larger than the model's"),
     Candidate(
         "chamber_size", "chamber_diameter", "m",
         "Chamber size effect: a chamber of a few tens of cone diameters (Rd = D/d_c ~ 34) under BC1 gives qc "
         "below the free-field value (CF = qc,field / qc,chamber > 1, Jamiolkowski et al. 2001).",
-        ("cpt",), "log", 0.05, 20.0, step=1.5),
+        ("cpt",), "log", 0.05, 20.0, step=1.5, category="condition", condition=("chamber_diameter",)),
 )}
 
 

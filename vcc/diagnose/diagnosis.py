@@ -56,9 +56,10 @@ import numpy as np
 
 from vcc.diagnose.candidates import CANDIDATES, Candidate, candidate
 from vcc.diagnose.compare import Comparison, build_comparison
+from vcc.diagnose.conditions import screen
 from vcc.diagnose.models import Observed, RunCache
 from vcc.diagnose.settings import DiagnoseSettings
-from vcc.diagnose.statistics import _phi
+from vcc.diagnose.statistics import _phi, f_survival
 from vcc.diagnose.words import _features_tx, describe
 
 __all__ = ["Ranked", "TestResult", "Diagnosis", "diagnose", "precompute"]
@@ -82,6 +83,8 @@ class Ranked:
     fitted: float | None = None        # [-] explained by the fit (contenders only)
     fitted_value: object = None        # parameter value of that fit
     fit_runs: int = 0
+    role: str = "recalibration"        # 'extension' | 'recalibration' | 'condition' | 'stand-in'
+    label: str = ""                    # a stand-in's words (what it stands in for and what it contradicts)
 
     @property
     def score(self) -> float:
@@ -112,8 +115,11 @@ class TestResult:
 
 @dataclass
 class Diagnosis:
-    """What :func:`diagnose` found. ``verdict``: 'cause' | 'ambiguous' | 'none explains it' |
-    'no significant misfit'."""
+    """What :func:`diagnose` found. ``verdict``: 'cause' | 'two causes' | 'ambiguous' | 'none explains it' |
+    'no significant misfit'. ``adequacy``: the absolute test of the named (or, for 'none explains it', the
+    best) fit; ``best_fit``: that fit (also when nothing is named); ``pair``: the joint fit of two causes, when
+    one was tried; ``conditions``: per test, what the model made of each stated condition; ``screened``: the
+    candidates a stated condition removed, narrowed or turned into a stand-in."""
 
     kind: str
     verdict: str
@@ -132,6 +138,12 @@ class Diagnosis:
     observed: dict = field(default_factory=dict, repr=False)
     extended_params: object = field(default=None, repr=False)
     fit_history: list = field(default_factory=list, repr=False)
+    adequacy: dict | None = None
+    best_fit: dict | None = None
+    pair: dict | None = None
+    conditions: dict = field(default_factory=dict)
+    screened: list = field(default_factory=list)
+    confidence_parts: dict = field(default_factory=dict)
 
     def to_dict(self) -> dict:
         return _jsonable({
@@ -141,7 +153,9 @@ class Diagnosis:
             "ranking": [r.to_dict() for r in self.ranking], "fitted": self.fitted,
             "tests": [dataclasses.asdict(t) for t in self.tests], "summary": self.summary, "runs": self.runs,
             "run_seconds": self.run_seconds,
-            "fit_history": self.fit_history,
+            "fit_history": self.fit_history, "adequacy": self.adequacy, "best_fit": self.best_fit,
+            "pair": self.pair, "conditions": self.conditions, "screened": self.screened,
+            "confidence_parts": self.confidence_parts,
         })
 
 
@@ -216,8 +230,11 @@ def _rank(comp: Comparison, base: Observed, sens: dict, model, params, cands) ->
         lo, hi = c.u_bounds()
         u_best, jr = _predict(us, zs, w, lo, hi, u0, discrete=(c.scale == "discrete"))
         effect = max(math.sqrt(_wdot(z - z0, z - z0, w)) for z in zs[1:])
+        stand_in = name in getattr(cands, "stand_ins", ())
         out.append(Ranked(name, c.parameter, v0, [v for v, _ in runs], float(max(1.0 - jr, 0.0)),
-                          c.from_u(u_best), float(effect), c.rationale))
+                          c.from_u(u_best), float(effect), c.rationale,
+                          role="stand-in" if stand_in else c.role(v0),
+                          label=c.stand_in_words if stand_in else ""))
     out.sort(key=lambda r: r.predicted, reverse=True)
     return out
 
@@ -229,14 +246,15 @@ def _fit(comp: Comparison, model, params, c: Candidate, base: Observed, sens_run
     secant Jacobian of the best run and its nearest neighbour (within the bounds and 3x the span of the runs);
     once bracketed, the vertex of the parabola of misfit^2 through the best run and its two neighbours, kept
     inside the bracket. A value the model refuses counts as a bound (the step is halved). Deterministic, so a
-    longer fit replays a shorter one from the cache. Returns (value, observed, history)."""
+    longer fit replays a shorter one from the cache. Returns (value, observed, history, points) with points
+    [(u, value, observed)] of every run of the parameter (baseline, sensitivity, fit)."""
     v0 = model.get(params, c.name)
     pts = [(c.to_u(v0), v0, base)] + [(c.to_u(v), v, o) for v, o in sens_runs]
     hist = [{"value": v0, "misfit": comp.misfit(base), "run": "baseline"}]
     hist += [{"value": v, "misfit": comp.misfit(o), "run": "sensitivity"} for v, o in sens_runs]
     if c.scale == "discrete" or max_runs <= 0:
         best = min(pts, key=lambda q: comp.misfit(q[2]))
-        return best[1], best[2], hist
+        return best[1], best[2], hist, pts
     lo, hi = c.u_bounds()
     unit = max(abs(q[0] - pts[0][0]) for q in pts[1:]) if len(pts) > 1 else 1.0
     tol = settings.fit_tol * unit
@@ -293,7 +311,20 @@ def _fit(comp: Comparison, model, params, c: Candidate, base: Observed, sens_run
         pts.append((u_new, v_new, o))
         hist.append({"value": v_new, "misfit": comp.misfit(o), "run": "fit"})
     best = min(pts, key=jof)
-    return best[1], best[2], hist
+    return best[1], best[2], hist, pts
+
+
+class _Cands(dict):
+    """name -> Candidate, and which of them are offered as stand-ins (``stand_ins``)."""
+
+    stand_ins: tuple = ()
+
+
+def _conditions(model, test):
+    """(params, notes) of a test: Model.apply_conditions, or params_for with no notes for a model without it."""
+    if hasattr(model, "apply_conditions"):
+        return model.apply_conditions(test)
+    return model.params_for(test), {}
 
 
 def _setup(tests, model, candidates, fit_on):
@@ -324,7 +355,16 @@ def _setup(tests, model, candidates, fit_on):
         if b is not None:
             c = replace(c, lower=max(c.lower, b[0]), upper=min(c.upper, b[1]))
         cands[n] = c
-    return tests, fit_on, cands
+    # conditions first: the stated conditions of every test (the fit test's first) screen the candidates
+    notes = {}
+    for t in [tests[fit_on]] + [t for i, t in enumerate(tests) if i != fit_on]:
+        for k, v in _conditions(model, t)[1].items():
+            notes.setdefault(k, v)
+    p0 = _conditions(model, tests[fit_on])[0]
+    kept, screened = screen(cands, notes, model, p0)
+    out = _Cands(kept)
+    out.stand_ins = tuple(x["candidate"] for x in screened if x["action"] == "stand-in")
+    return tests, fit_on, out, screened
 
 
 def _sensitivity_runs(model, p0, cands, cache) -> dict:
@@ -354,7 +394,7 @@ def precompute(tests, model, *, candidates=None, fit_on: int | str = 0, settings
     the same conditions shares); returns the cache."""
     settings = settings or DiagnoseSettings()
     cache = cache if cache is not None else RunCache()
-    tests, fit_on, cands = _setup(tests, model, candidates, fit_on)
+    tests, fit_on, cands, _ = _setup(tests, model, candidates, fit_on)
     for t in tests:
         cache.get(model, model.params_for(t), f"baseline {t.name}")
     p0 = model.params_for(tests[fit_on])
@@ -370,6 +410,154 @@ def _explained(comp: Comparison, base: Observed, obs: Observed) -> float:
     return float(1.0 - (comp.misfit(obs) / m0) ** 2) if m0 > 0 else 0.0
 
 
+# ------------------------------------------------------------------------------------------ absolute test
+def _adequacy(comps: dict, obs: dict, primary: str, k: int, settings: DiagnoseSettings) -> dict:
+    """Is the misfit left by a fit (observed runs ``obs``: test name -> run) consistent with the noise?
+
+    Checks, each an F test of S = misfit^2 (1 = noise level) against F(nu1, nu2) as in step 3: the fit test as a
+    whole with nu1 - k degrees of freedom (``k`` parameters were fitted on it), each of its observables on its
+    own (F(n_eff, nu_noise): a cause that fits the peak by spoiling the dilation fails here), and each held-out
+    test as a whole (a true cause predicts what it was not fitted on). p = min(1, K min p_i), a Bonferroni
+    bound over the K checks: the chance that noise alone fails the worst of them."""
+    checks = []
+    comp = comps[primary]
+    o = obs[primary]
+    S = comp.misfit(o) ** 2
+    nu1 = max(comp.nu1 - k, 1.0)
+    checks.append({"what": f"{primary} (fit, all observables)", "misfit": math.sqrt(S), "nu1": nu1,
+                   "nu2": comp.nu2, "p": f_survival(S, nu1, comp.nu2)})
+    if len(comp.channels) > 1:
+        for ch, m in zip(comp.channels, comp.channel_misfits(o).values()):
+            if not math.isfinite(m):
+                continue
+            checks.append({"what": f"{primary}: {ch.name}", "misfit": m, "nu1": ch.n_eff, "nu2": ch.nu_noise,
+                           "p": f_survival(m * m, ch.n_eff, ch.nu_noise)})
+    for name, c in comps.items():
+        if name == primary or name not in obs:
+            continue
+        m = c.misfit(obs[name])
+        checks.append({"what": f"{name} (held out)", "misfit": m, "nu1": c.nu1, "nu2": c.nu2,
+                       "p": f_survival(m * m, c.nu1, c.nu2)})
+    p_min = min(x["p"] for x in checks)
+    p = float(min(1.0, len(checks) * p_min))
+    worst = min(checks, key=lambda x: x["p"])
+    return {"p": p, "adequate": p >= settings.alpha_fit, "checks": checks, "worst": worst["what"],
+            "remaining": _remaining(comp, o), "misfit": math.sqrt(S)}
+
+
+def _remaining(comp: Comparison, obs: Observed) -> dict:
+    """Per observable: the RMS of simulated - measured relative to the RMS of the measured [%] and in noise
+    units (the channel misfit)."""
+    out = {}
+    mis = comp.channel_misfits(obs)
+    for ch, v in zip(comp.channels, comp.values(obs)):
+        ok = np.isfinite(v)
+        if not ok.any():
+            continue
+        den = float(np.sqrt(np.mean(ch.measured[ok] ** 2)))
+        rel = float(np.sqrt(np.mean((v[ok] - ch.measured[ok]) ** 2))) / den if den > 0 else math.inf
+        out[ch.name] = {"percent": 100.0 * rel, "noise_units": mis[ch.name]}
+    return out
+
+
+def _remaining_words(adq: dict) -> str:
+    return ", ".join(f"{k} {v['percent']:.2g} % RMS off ({v['noise_units']:.2f} x noise)"
+                     for k, v in adq["remaining"].items())
+
+
+def _confidence(f1: float, f2: float | None, S: float, nu1: float, p: float, p_adeq: float,
+                settings: DiagnoseSettings) -> tuple[float, dict]:
+    """Confidence = relative x (1 - p) x adequacy. relative = Phi(gap / sd(gap)) (best vs second; with no
+    second, against nothing, capped at ``single_candidate_cap``); adequacy = min(1, p_adeq / adequate_p)."""
+    sd1 = 2.0 * math.sqrt(max(f1, 1e-12) / (nu1 * max(S, 1e-12)))
+    if f2 is None:
+        rel = min(_phi(f1 / sd1), settings.single_candidate_cap)
+    else:
+        sd2 = 2.0 * math.sqrt(max(f2, 1e-12) / (nu1 * max(S, 1e-12)))
+        rel = _phi((f1 - f2) / math.hypot(sd1, sd2))
+    adeq = min(1.0, p_adeq / settings.adequate_p)
+    return float(rel * (1.0 - p) * adeq), {"relative": float(rel), "significance": float(1.0 - p),
+                                           "adequacy": float(adeq), "adequacy_p": float(p_adeq)}
+
+
+# ------------------------------------------------------------------------------------------ two causes
+def _axis(c: Candidate, pts: list, z_of, u_center: float, lo: float, hi: float, n_grid: int = 41):
+    """One candidate's effect along its fit coordinate from its runs ``pts`` [(u, value, observed)]: grid of u
+    and the residual on it minus the baseline's (quadratic through the three runs nearest ``u_center``,
+    linear through two; a discrete candidate: its options' runs)."""
+    z0 = z_of(pts[0][2])
+    if c.scale == "discrete":
+        us = np.array([q[0] for q in pts])
+        Z = np.vstack([z_of(q[2]) - z0 for q in pts])
+        return us, Z
+    near = sorted(pts, key=lambda q: abs(q[0] - u_center))[:3]
+    u = np.array([q[0] for q in near])
+    Zp = np.vstack([z_of(q[2]) for q in near])
+    deg = min(len(u) - 1, 2)
+    span = float(np.ptp([q[0] for q in pts])) or 1.0
+    g = np.linspace(max(lo, min(q[0] for q in pts) - span), min(hi, max(q[0] for q in pts) + span), n_grid)
+    coef = np.linalg.lstsq(np.vander(u - u_center, deg + 1, increasing=True), Zp, rcond=None)[0]
+    G = np.vander(g - u_center, deg + 1, increasing=True) @ coef
+    return g, G - z0
+
+
+def _pair_predict(z0, w, ga, A, gb, B, offset=None):
+    """Best (ua, ub) of the additive model z = z0 + A(ua) + B(ub) (+ offset): indices and J / J0."""
+    tot = z0[None, None, :] + A[:, None, :] + B[None, :, :]
+    if offset is not None:
+        tot = tot + offset[None, None, :]
+    J = np.sum(w * tot * tot, axis=2) / max(np.sum(w), 1e-300)
+    i, j = np.unravel_index(int(np.argmin(J)), J.shape)
+    J0 = _wdot(z0, z0, w)
+    return int(i), int(j), float(J[i, j] / J0) if J0 > 0 else 1.0
+
+
+def _fit_pair(comp, model, p0, ca, cb, pts_a, pts_b, ua_c, ub_c, b0, cache, settings, tag):
+    """Joint fit of two candidates: the additive model through their own runs predicts the best pair; it is run,
+    the model's error at that point is added as an offset (defect correction) and the prediction repeated, up
+    to ``pair_fit_runs`` runs. Returns (value_a, value_b, observed, predicted fraction, history)."""
+    z0, w = comp.residual(b0)
+    z_of = lambda o: comp.residual(o)[0]   # noqa: E731
+    ga, A = _axis(ca, pts_a, z_of, ua_c, *ca.u_bounds())
+    gb, B = _axis(cb, pts_b, z_of, ub_c, *cb.u_bounds())
+    i, j, jr = _pair_predict(z0, w, ga, A, gb, B)
+    predicted = max(1.0 - jr, 0.0)
+    best, hist, offset, seen = None, [], None, set()
+    for _ in range(settings.pair_fit_runs):
+        if (i, j) in seen:
+            break
+        seen.add((i, j))
+        va, vb = ca.from_u(ga[i]), cb.from_u(gb[j])
+        try:
+            pp = model.set(model.set(p0, ca.name, va), cb.name, vb)
+        except ValueError as exc:
+            hist.append({"values": [va, vb], "misfit": None, "run": "refused", "reason": str(exc)})
+            break
+        o = cache.get(model, pp, f"{tag} pair {ca.name}={va:.4g}, {cb.name}={vb:.4g}")
+        m = comp.misfit(o)
+        hist.append({"values": [va, vb], "misfit": m, "run": "pair fit"})
+        if best is None or m < best[3]:
+            best = (va, vb, o, m)
+        offset = z_of(o) - (z0 + A[i] + B[j])
+        i, j, _ = _pair_predict(z0, w, ga, A, gb, B, offset)
+    if best is None:
+        return None
+    return best[0], best[1], best[2], predicted, hist
+
+
+# ------------------------------------------------------------------------------------------ diagnose
+def _held_out_runs(cache, model, params: dict, tests, primary: str, changes: list) -> dict:
+    out = {}
+    for t in tests:
+        if t.name == primary:
+            continue
+        pt = params[t.name]
+        for n, v in changes:
+            pt = model.set(pt, n, v)
+        out[t.name] = cache.get(model, pt, f"held-out {t.name} " + ", ".join(f"{n}={v}" for n, v in changes))
+    return out
+
+
 def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: DiagnoseSettings | None = None,
              cache: RunCache | None = None, progress: Callable | None = None) -> Diagnosis:
     """Diagnose ``model`` (a TriaxialModel or CPTModel) against measured ``tests`` (list of MeasuredTriaxial or
@@ -379,9 +567,17 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
     cache = cache if cache is not None else RunCache()
     say = progress or (lambda msg: None)
     runs0, secs0 = cache.runs, cache.seconds
-    tests, fit_on, cands = _setup(tests, model, candidates, fit_on)
+    tests, fit_on, cands, screened = _setup(tests, model, candidates, fit_on)
     primary = tests[fit_on]
-    params = {t.name: model.params_for(t) for t in tests}
+    applied = {t.name: _conditions(model, t) for t in tests}
+    params = {n: a[0] for n, a in applied.items()}
+    conditions = {n: [v.to_dict() for v in a[1].values()] for n, a in applied.items()}
+    for n, a in applied.items():
+        for v in a[1].values():
+            if v.status != "applied":
+                say(f"{n}: {v.words()}")
+    for x in screened:
+        say(f"candidate {x['candidate']}: {x['action']} ({x['reason']})")
     p0 = params[primary.name]
     # 1-2. baseline, repeats, noise
     base = {t.name: cache.get(model, params[t.name], f"baseline {t.name}") for t in tests}
@@ -403,7 +599,7 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
     # 3. ranking: sensitivity runs per candidate (predicted), then the contenders fitted (by simulation)
     ranking: list[Ranked] = []
     sens, fits = {}, {}
-    if significant or settings.fit_anyway:
+    if (significant or settings.fit_anyway) and cands:
         sens = _sensitivity_runs(model, p0, cands, cache)
         ranking = _rank(comp_p, b0, sens, model, p0, cands)
         say("ranking (predicted): " + ", ".join(f"{r.name} {r.predicted:.2f}" for r in ranking))
@@ -411,16 +607,19 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
         contenders = [r for r in ranking if r.predicted >= top - settings.verify_margin][:settings.verify_max]
         if len(contenders) > 1:
             for r in contenders:
-                val, o, h = _fit(comp_p, model, p0, cands[r.name], b0, sens[r.name], cache, settings.verify_runs,
-                                 settings, primary.name)
+                val, o, h, pts = _fit(comp_p, model, p0, cands[r.name], b0, sens[r.name], cache,
+                                      settings.verify_runs, settings, primary.name)
                 r.fitted, r.fitted_value = _explained(comp_p, b0, o), val
                 r.fit_runs = sum(1 for x in h if x["run"] == "fit")
-                fits[r.name] = (val, o, h)
+                fits[r.name] = (val, o, h, pts)
             ranking.sort(key=lambda r: r.score, reverse=True)
             say("ranking (fitted): " + ", ".join(f"{r.name} {r.score:.2f}" for r in ranking))
     # 4. fit the best in full; if its fit does not explain the misfit, the next contender gets a try
-    verdict, cause, confidence = "no significant misfit", None, 0.0
+    verdict, cause, confidence, parts = "no significant misfit", None, 0.0, {}
     fitted, extended_obs, hist, ext_params = None, {}, [], None
+    adequacy, best_fit, pair = None, None, None
+    if significant and not ranking:
+        verdict = "none explains it"
     if ranking:
         tried, full = 0, set()
         for r in list(ranking):
@@ -428,47 +627,75 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
                 break
             if r.score < settings.min_explained and tried > 0:
                 break
-            val, o, h = _fit(comp_p, model, p0, cands[r.name], b0, sens[r.name], cache, settings.max_fit_runs,
-                             settings, primary.name)
+            val, o, h, pts = _fit(comp_p, model, p0, cands[r.name], b0, sens[r.name], cache,
+                                  settings.max_fit_runs, settings, primary.name)
             tried += 1
             full.add(r.name)
             r.fitted, r.fitted_value = _explained(comp_p, b0, o), val
             r.fit_runs = sum(1 for x in h if x["run"] == "fit")
-            fits[r.name] = (val, o, h)
+            fits[r.name] = (val, o, h, pts)
             ranking.sort(key=lambda x: x.score, reverse=True)
             if r.fitted >= settings.min_explained:
                 break
         b = ranking[0]
         f1 = b.score
-        f2 = ranking[1].score if len(ranking) > 1 else 0.0
-        sd1 = 2.0 * math.sqrt(max(f1, 1e-12) / (nu[0] * max(S, 1e-12)))
-        sd2 = 2.0 * math.sqrt(max(f2, 1e-12) / (nu[0] * max(S, 1e-12)))
-        confidence = float(_phi((f1 - f2) / math.hypot(sd1, sd2)) * (1.0 - p))
+        f2 = ranking[1].score if len(ranking) > 1 else None
+        if b.name not in full:
+            fits[b.name] = _fit(comp_p, model, p0, cands[b.name], b0, sens[b.name], cache, settings.max_fit_runs,
+                                settings, primary.name)
+        value, obs_fit, hist, _ = fits[b.name]
+        # 4b. the absolute test: is what the best fit leaves consistent with the noise (and the held-out tests)?
+        held = _held_out_runs(cache, model, params, tests, primary.name, [(b.name, value)])
+        adequacy = _adequacy(comps, {primary.name: obs_fit, **held}, primary.name, 1, settings)
+        confidence, parts = _confidence(f1, f2, S, nu[0], p, adequacy["p"], settings)
+        best_fit = {"candidate": b.name, "parameter": b.parameter, "value": value, "explained": f1,
+                    "misfit_after": adequacy["misfit"], "adequacy_p": adequacy["p"], "confidence": confidence,
+                    "role": b.role, "label": b.label}
+        say(f"best single fit {b.name} = {value:.4g}: misfit {adequacy['misfit']:.2f} x noise, adequacy p = "
+            f"{adequacy['p']:.3g} (worst: {adequacy['worst']})")
+        chosen = [(b.name, value)]
+        chosen_obs = {primary.name: obs_fit, **held}
         if not significant:
             verdict = "no significant misfit"
-        elif f1 < settings.min_explained:
-            verdict = "none explains it"
-        elif confidence < settings.min_confidence:
-            verdict = "ambiguous"
+        elif f1 >= settings.min_explained and adequacy["adequate"]:
+            verdict = "cause" if confidence >= settings.min_confidence else "ambiguous"
         else:
-            verdict = "cause"
-        if verdict in ("cause", "ambiguous") or settings.fit_anyway:
-            cause = b.name
-            if cause not in full:
-                fits[cause] = _fit(comp_p, model, p0, cands[cause], b0, sens[cause], cache,
-                                   settings.max_fit_runs, settings, primary.name)
-            value, obs_fit, hist = fits[cause]
-            c = cands[cause]
-            extended_obs[primary.name] = obs_fit
-            for t in tests:
-                if t.name != primary.name:
-                    extended_obs[t.name] = cache.get(model, model.set(params[t.name], cause, value),
-                                                     f"held-out {t.name} {cause}={value}")
-            ext_params = model.set(model.spec, cause, value)
-            fitted = {"candidate": cause, "parameter": c.parameter, "unit": c.unit, "value": value,
-                      "baseline_value": model.get(p0, cause), "note": model.parameter_note(cause, value),
-                      "fit_runs": sum(1 for h in hist if h["run"] == "fit")}
-            say(f"fitted {c.parameter} = {value:.4g} (baseline {fitted['baseline_value']:.4g})")
+            verdict = "none explains it"
+            # 4c. two causes at once: pairs of the best few, predicted by the additive model, the best run jointly
+            pool = [r for r in ranking[:settings.pair_top]]
+            if len(pool) >= 2:
+                pair = _try_pairs(pool, comp_p, comps, model, p0, params, tests, primary.name, cands, sens, fits,
+                                  b0, cache, settings, S, nu, p, say)
+            if pair is not None and pair["explained"] >= settings.min_explained and pair["adequacy"]["adequate"]:
+                verdict = "two causes" if pair["confidence"] >= settings.min_confidence else "ambiguous"
+                confidence, parts = pair["confidence"], pair["confidence_parts"]
+                adequacy = pair["adequacy"]
+                chosen = [(pair["candidates"][0], pair["values"][0]), (pair["candidates"][1], pair["values"][1])]
+                chosen_obs = pair.pop("_obs")
+            elif pair is not None:
+                pair.pop("_obs", None)
+        if verdict in ("cause", "ambiguous", "two causes") or settings.fit_anyway:
+            cause = " + ".join(n for n, _ in chosen)
+            extended_obs = chosen_obs
+            if not extended_obs.keys() >= {t.name for t in tests}:
+                extended_obs.update(_held_out_runs(cache, model, params, tests, primary.name, chosen))
+            ext_params = model.spec
+            for n, v in chosen:
+                ext_params = model.set(ext_params, n, v)
+            fitted = None
+            for n, v in reversed(chosen):
+                c = cands[n]
+                r = next(x for x in ranking if x.name == n)
+                f = {"candidate": n, "parameter": c.parameter, "unit": c.unit, "value": v,
+                     "baseline_value": model.get(p0, n), "note": model.parameter_note(n, v),
+                     "fit_runs": sum(1 for h in fits[n][2] if h["run"] == "fit") if n in fits else 0,
+                     "role": r.role, "label": r.label}
+                if fitted is not None:
+                    f["second"] = fitted
+                fitted = f
+            if len(chosen) == 2:
+                hist = []
+            say(f"fitted " + ", ".join(f"{cands[n].parameter} = {v:.4g}" for n, v in chosen))
     # 5. per-test results
     results = []
     for t in tests:
@@ -483,38 +710,127 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
             channel_misfit_before=comp.channel_misfits(base[t.name]),
             channel_misfit_after=comp.channel_misfits(after) if after else None,
             words_before=wb, words_after=wa, numbers_before=nb, numbers_after=na))
-    summary = _summary(verdict, cause, confidence, p, S, ranking, fitted, results, model)
+    summary = _summary(verdict, cause, confidence, p, S, ranking, fitted, results, model, adequacy=adequacy,
+                       best_fit=best_fit, pair=pair, applied=applied, screened=screened, parts=parts)
     observed = {"baseline": base, "repeats": repeats,
                 "sensitivity": {k: [o for _, o in v] for k, v in sens.items()}, "extended": extended_obs}
     return Diagnosis(kind=model.kind, verdict=verdict, cause=cause, confidence=confidence, p_value=p,
                      misfit_stat=S, nu=nu, ranking=ranking, fitted=fitted, tests=results, summary=summary,
                      runs=cache.runs - runs0, run_seconds=cache.seconds - secs0, comparisons=comps,
-                     observed=observed, extended_params=ext_params, fit_history=hist)
+                     observed=observed, extended_params=ext_params, fit_history=hist, adequacy=adequacy,
+                     best_fit=best_fit, pair=pair, conditions=conditions, screened=screened,
+                     confidence_parts=parts)
 
 
-def _summary(verdict, cause, confidence, p, S, ranking, fitted, results, model) -> str:
+def _try_pairs(pool, comp_p, comps, model, p0, params, tests, primary, cands, sens, fits, b0, cache, settings,
+               S, nu, p, say):
+    """Predict every pair of ``pool`` by the additive model of their own runs, fit the best jointly, test it
+    (adequacy with k = 2) and score it against the next-best pair's prediction and the best single."""
+    z0, w = comp_p.residual(b0)
+    z_of = lambda o: comp_p.residual(o)[0]   # noqa: E731
+
+    def pts_of(n):
+        if n in fits:
+            return fits[n][3]
+        c = cands[n]
+        v0 = model.get(p0, n)
+        return [(c.to_u(v0), v0, b0)] + [(c.to_u(v), v, o) for v, o in sens[n]]
+
+    def centre(n):
+        c = cands[n]
+        return c.to_u(fits[n][0]) if n in fits else c.to_u(model.get(p0, n))
+
+    preds = []
+    for ia in range(len(pool)):
+        for ib in range(ia + 1, len(pool)):
+            a, b = pool[ia].name, pool[ib].name
+            ca, cb = cands[a], cands[b]
+            ga, A = _axis(ca, pts_of(a), z_of, centre(a), *ca.u_bounds())
+            gb, B = _axis(cb, pts_of(b), z_of, centre(b), *cb.u_bounds())
+            _, _, jr = _pair_predict(z0, w, ga, A, gb, B)
+            preds.append((1.0 - jr, a, b))
+    preds.sort(reverse=True)
+    say("pairs (predicted): " + ", ".join(f"{a}+{b} {f:.2f}" for f, a, b in preds))
+    f_pred, a, b = preds[0]
+    res = _fit_pair(comp_p, model, p0, cands[a], cands[b], pts_of(a), pts_of(b), centre(a), centre(b), b0, cache,
+                    settings, primary)
+    if res is None:
+        return None
+    va, vb, o, _, hist = res
+    held = _held_out_runs(cache, model, params, tests, primary, [(a, va), (b, vb)])
+    adq = _adequacy(comps, {primary: o, **held}, primary, 2, settings)
+    f_ab = _explained(comp_p, b0, o)
+    single = {r.name: r.score for r in pool}
+    # the pair against its runner-up: the next pair's prediction or the best single, whichever is higher
+    runner = max([x[0] for x in preds[1:]] + [max(single.values())])
+    conf, parts = _confidence(f_ab, runner, S, nu[0], p, adq["p"], settings)
+    say(f"pair {a} = {va:.4g} + {b} = {vb:.4g}: explains {f_ab:.2f}, misfit {adq['misfit']:.2f} x noise, "
+        f"adequacy p = {adq['p']:.3g}")
+    return {"candidates": [a, b], "values": [va, vb], "explained": f_ab, "predicted": f_pred,
+            "alone": {a: single[a], b: single[b]}, "gain": {a: f_ab - single[b], b: f_ab - single[a]},
+            "misfit_after": adq["misfit"], "adequacy": adq, "confidence": conf, "confidence_parts": parts,
+            "history": hist, "pairs_predicted": [{"pair": [x, y], "predicted": f} for f, x, y in preds],
+            "_obs": {primary: o, **held}}
+
+
+def _summary(verdict, cause, confidence, p, S, ranking, fitted, results, model, adequacy=None, best_fit=None,
+             pair=None, applied=None, screened=(), parts=None) -> str:
     lines = []
     first = results[[r.role for r in results].index("fit")]
     lines.append(f"Baseline vs {first.name}: " + "; ".join(first.words_before) +
                  f" (misfit {first.misfit_before:.2f} x noise, p = {p:.2g}).")
+    for name, (_, notes) in (applied or {}).items():
+        bad = [v for v in notes.values() if v.status != "applied"]
+        if bad:
+            lines.append(f"Conditions of {name} the model does not honour: " + "; ".join(v.words() for v in bad)
+                         + ".")
+    for x in screened:
+        if x["action"] != "narrowed":
+            lines.append(f"Candidate {x['candidate']} {x['action']}: {x['reason']}.")
     if verdict == "no significant misfit":
         lines.append("No significant misfit: the difference is within the sample-to-sample and measurement noise.")
     elif verdict == "none explains it":
-        b = ranking[0]
-        lines.append(f"The misfit is significant but no candidate explains it: the best, {b.name}, removes only "
-                     f"{100 * b.score:.0f} % of it.")
+        if not ranking:
+            lines.append("The misfit is significant but no candidate explains it: none is left to try.")
+        else:
+            b = ranking[0]
+            why = (f"removes only {100 * b.score:.0f} % of it" if b.score < 0.5 else
+                   f"removes {100 * b.score:.0f} % of it")
+            lines.append(f"The misfit is significant but no candidate explains it: the best, {b.name} "
+                         f"({b.parameter} = {best_fit['value']:.4g}), {why} and leaves "
+                         f"{best_fit['misfit_after']:.2f} x noise (noise alone leaves ~1; the chance it leaves "
+                         f"this much: p = {best_fit['adequacy_p']:.2g}): " + _remaining_words(adequacy)
+                         + f". Confidence in it {best_fit['confidence']:.2f}.")
+            if pair is not None:
+                a, c2 = pair["candidates"]
+                lines.append(f"Nor do two at once: {a} + {c2} jointly explain {100 * pair['explained']:.0f} % and "
+                             f"leave {pair['misfit_after']:.2f} x noise (p = {pair['adequacy']['p']:.2g}): "
+                             + _remaining_words(pair["adequacy"]) + ".")
+            lines.append("The data hold an effect none of the candidates describes (or a condition of the test "
+                         "the model does not honour).")
+    elif verdict == "two causes" or (verdict == "ambiguous" and pair is not None and " + " in (cause or "")):
+        a, b = pair["candidates"]
+        lines.append(f"Two causes{' (ambiguous)' if verdict == 'ambiguous' else ''}: {a} + {b} jointly explain "
+                     f"{100 * pair['explained']:.0f} % of the misfit ({a} alone {100 * pair['alone'][a]:.0f} %, "
+                     f"{b} alone {100 * pair['alone'][b]:.0f} %; the gain of {a} on top of {b} "
+                     f"{100 * pair['gain'][a]:.0f} %, of {b} on top of {a} {100 * pair['gain'][b]:.0f} %); left: "
+                     f"{pair['misfit_after']:.2f} x noise (p = {pair['adequacy']['p']:.2g}); confidence "
+                     f"{confidence:.2f}.")
     else:
         b = ranking[0]
         second = ranking[1] if len(ranking) > 1 else None
-        lines.append(f"Cause{' (ambiguous)' if verdict == 'ambiguous' else ''}: {cause} ({b.parameter}), "
+        what = f"{cause} ({b.parameter}, {b.role})" + (f" -- {b.label}" if b.label else "")
+        lines.append(f"Cause{' (ambiguous)' if verdict == 'ambiguous' else ''}: {what}, "
                      f"explains {100 * b.score:.0f} % of the misfit"
-                     + (f" vs {100 * second.score:.0f} % for {second.name}" if second else "")
-                     + f"; confidence {confidence:.2f}.")
+                     + (f" vs {100 * second.score:.0f} % for {second.name}" if second else " (the only candidate)")
+                     + f"; left: {adequacy['misfit']:.2f} x noise (p = {adequacy['p']:.2g}); confidence "
+                     f"{confidence:.2f}.")
     if fitted:
-        note = f" ({fitted['note']})" if fitted.get("note") else ""
-        lines.append(f"Fitted {fitted['parameter']} = {fitted['value']:.4g} (was {fitted['baseline_value']:.4g})"
-                     f"{note}.")
+        for f in [fitted] + ([fitted["second"]] if "second" in fitted else []):
+            note = f" ({f['note']})" if f.get("note") else ""
+            lines.append(f"Fitted {f['parameter']} = {f['value']:.4g} (was {f['baseline_value']:.4g}){note}.")
         for r in results:
             lines.append(f"  {r.name} [{r.role}]: misfit {r.misfit_before:.2f} -> {r.misfit_after:.2f} "
                          f"({100 * (1 - r.misfit_after / r.misfit_before):.0f} % less)")
     return "\n".join(lines)
+

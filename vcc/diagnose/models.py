@@ -18,6 +18,7 @@ from vcc.analysis.measured import MeasuredCPT, MeasuredTriaxial
 from vcc.analysis.shape import RollingFrictionLaw, expected_mu_r, rotation_preset
 from vcc.chamber.job import load_job as load_chamber_job
 from vcc.diagnose.candidates import Candidate
+from vcc.diagnose.conditions import ConditionNote
 from vcc.element.run import run_triaxial
 from vcc.element.sample import prepare
 from vcc.element.job import job_dict as triaxial_job_dict, job_from_dict
@@ -37,6 +38,7 @@ class Model(Protocol):
     name: str
 
     def params_for(self, test): ...                     # the baseline at a measured test's conditions
+    def apply_conditions(self, test): ...               # (params_for(test), {name: ConditionNote})
     def x_max(self, params) -> float: ...               # the last x every run of params reaches
     def seed_of(self, params) -> int: ...
     def with_seed(self, params, seed: int): ...
@@ -95,8 +97,10 @@ class TriaxialModel:
     x_name = "axial strain"
     x_unit = "-"
 
-    def __init__(self, spec, run: Callable | None = None, name: str = "triaxial", share_preparation: bool = True):
+    def __init__(self, spec, run: Callable | None = None, name: str = "triaxial", share_preparation: bool = True,
+                 max_condition_cost: float = 4.0):
         self._prepare = None
+        self.max_condition_cost = float(max_condition_cost)   # [-] a stated condition costing more is not run
         if run is None:
             run = run_triaxial
             self._prepare = prepare
@@ -108,16 +112,91 @@ class TriaxialModel:
 
     # ---------------------------------------------------------------------------------------- parameters
     def params_for(self, test: MeasuredTriaxial):
-        """The spec at the test's confining stress. It is sheared as far as the job says, unless the test ends
-        well before (then to the test's end, rounded up to 2 significant digits) or after (then to the test's
-        end): tests that end near the job's strain share their runs."""
+        """The spec at the test's conditions (:meth:`apply_conditions`)."""
+        return self.apply_conditions(test)[0]
+
+    def apply_conditions(self, test: MeasuredTriaxial):
+        """(spec, notes): every condition the test states, put into the spec where the model can run it
+        (:mod:`vcc.diagnose.conditions`): sigma3; the platen friction (``wall_friction``); the specimen's aspect
+        ratio; the strain rate if running at it costs at most ``max_condition_cost`` x the job's steps. Not
+        honoured, with the reason: Dr and porosity (the sample's density is set by its preparation, not by a
+        target), the absolute specimen size (an element test of ``n_particles`` grains), a slower rate.
+
+        The spec is sheared as far as the job says, unless the test ends well before (then to the test's end,
+        rounded up to 2 significant digits) or after (then to the test's end): tests that end near the job's
+        strain share their runs."""
+        c = test.conditions
+        sp = self.spec
         e = float(test.axial_strain[-1])
-        kw = {"confining_stress": float(test.conditions.confining_stress)}
-        job_e = getattr(self.spec, "axial_strain_max", None)
+        kw, notes = {}, {}
+
+        def note(name, stated, model, status, reason="", **extra):
+            notes[name] = ConditionNote(name, stated, model, status, reason, **extra)
+
+        kw["confining_stress"] = float(c.confining_stress)
+        note("confining_stress", float(c.confining_stress), float(c.confining_stress), "applied")
+        job_e = getattr(sp, "axial_strain_max", None)
         if job_e is not None and not 0.8 * job_e <= e <= 1.01 * job_e:
             k = 10.0 ** (math.floor(math.log10(e)) - 1)
             kw["axial_strain_max"] = math.ceil(e / k - 1e-9) * k
-        return replace(self.spec, **{k: v for k, v in kw.items() if hasattr(self.spec, k)})
+        if c.platen_friction is not None:
+            if hasattr(sp, "wall_friction"):
+                kw["wall_friction"] = float(c.platen_friction)
+                note("platen_friction", c.platen_friction, c.platen_friction, "applied", "as wall_friction")
+            else:
+                note("platen_friction", c.platen_friction, None, "not honoured", "the model has no platen friction")
+        ar = getattr(c, "aspect_ratio", None)
+        if ar is not None:
+            if hasattr(sp, "aspect_ratio") and 0.25 <= ar <= 4.0:
+                kw["aspect_ratio"] = float(ar)
+                note("aspect_ratio", ar, ar, "applied", "specimen height / diameter")
+            else:
+                note("aspect_ratio", ar, getattr(sp, "aspect_ratio", None), "not honoured",
+                     "the model has no aspect ratio" if not hasattr(sp, "aspect_ratio") else
+                     "the model allows 0.25-4")
+        for k in ("specimen_height", "specimen_diameter"):
+            v = getattr(c, k, None)
+            if v is not None:
+                n = getattr(sp, "n_particles", None)
+                note(k, v, None, "not honoured",
+                     f"an element test of {n} grains, a representative volume: its absolute size is not the "
+                     "specimen's (only the aspect ratio is kept)" if n else "the model has no specimen size")
+        for k in ("dr", "porosity"):
+            v = getattr(c, k, None)
+            if v is not None:
+                note(k, v, None, "not honoured",
+                     "the sample's density is set by its preparation (prep_friction), the model has no target "
+                     "density: compare the run's porosity")
+        if c.strain_rate is not None:
+            self._rate_condition(c.strain_rate, float(c.confining_stress), kw, note)
+        params = replace(sp, **{k: v for k, v in kw.items() if hasattr(sp, k)})
+        return params, notes
+
+    def _rate_condition(self, rate: float, p0: float, kw: dict, note) -> None:
+        """The stated axial strain rate [1/s] into the spec (as a strain rate, or as the inertial number
+        I = rate d50 / sqrt(p0 / density)) when the run costs at most max_condition_cost x the job's."""
+        sp = self.spec
+        if self.rate_field == "strain_rate":
+            model_v, stated_v = float(sp.strain_rate), float(rate)
+        else:
+            d_min, d_max, rho = (getattr(sp, k, None) for k in ("d_min", "d_max", "density"))
+            if d_min is None or d_max is None or rho is None:
+                note("strain_rate", rate, getattr(sp, "inertial_number", None), "not honoured",
+                     "the model's rate is an inertial number and it has no grain size to convert")
+                return
+            d50 = 0.5 * (d_min + d_max)
+            model_v = float(sp.inertial_number)
+            stated_v = float(rate) * d50 / math.sqrt(p0 / (rho * getattr(sp, "density_scale", 1.0)))
+        cost = model_v / stated_v
+        if cost <= self.max_condition_cost:
+            kw[self.rate_field] = stated_v
+            note("strain_rate", rate, rate, "applied", f"{self.rate_field} = {stated_v:.3g}",
+                 parameter_value=stated_v, model_parameter_value=stated_v)
+        else:
+            note("strain_rate", rate, f"{self.rate_field} = {model_v:.3g}", "not honoured",
+                 f"the stated rate is {self.rate_field} = {stated_v:.3g}, {cost:.3g}x slower than the job's: "
+                 f"more than {self.max_condition_cost:g}x its steps", parameter_value=stated_v,
+                 model_parameter_value=model_v)
 
     def x_max(self, params) -> float:
         """The last axial strain every run of ``params`` reaches [-]."""
@@ -259,17 +338,87 @@ class CPTModel:
     x_name = "depth"
     x_unit = "m"
 
-    def __init__(self, job, simulator: CPTSimulator, name: str = "cpt"):
+    def __init__(self, job, simulator: CPTSimulator, name: str = "cpt", max_condition_cost: float = 4.0):
         if not callable(simulator):
             raise ValueError(f"CPTModel.simulator = {simulator!r}: must be a callable job -> (depth, qc, fs)")
         self.spec = job
         self.run = simulator
         self.name = name
+        self.max_condition_cost = float(max_condition_cost)   # [-] a stated condition costing more is not run
 
     def params_for(self, test: MeasuredCPT):
+        """The job at the test's conditions (:meth:`apply_conditions`)."""
+        return self.apply_conditions(test)[0]
+
+    def apply_conditions(self, test: MeasuredCPT):
+        """(job, notes): every condition the test states, put into the job where the model can run it
+        (:mod:`vcc.diagnose.conditions`): sigma_v, sigma_h, BC; Dr (as the sand's target relative density,
+        through its e_min, e_max); the chamber diameter (zones scaled with it) if its run costs at most
+        ``max_condition_cost`` x the job's (cost taken as (D / D_job)^2, the grains of a wider specimen); the
+        cone diameter (only with the chamber honoured: a wider cone in the job's chamber would move Rd away
+        from the test's); the penetration rate if its run costs at most that (v_job / v)."""
         c = test.conditions
-        b = replace(self.spec.boundary, sigma_v=float(c.sigma_v), sigma_h=float(c.sigma_h), bc=f"BC{c.bc}")
-        return replace(self.spec, boundary=b)
+        job = self.spec
+        notes = {}
+
+        def note(name, stated, model, status, reason="", **extra):
+            notes[name] = ConditionNote(name, stated, model, status, reason, **extra)
+
+        job = replace(job, boundary=replace(job.boundary, sigma_v=float(c.sigma_v), sigma_h=float(c.sigma_h),
+                                            bc=f"BC{c.bc}"))
+        for k, v in (("sigma_v", c.sigma_v), ("sigma_h", c.sigma_h)):
+            note(k, float(v), float(v), "applied")
+        note("bc", int(c.bc), int(c.bc), "applied", f"BC{c.bc}")
+        if c.dr is not None:
+            try:
+                job = replace(job, sand=replace(job.sand, relative_density=float(c.dr), porosity=None))
+                note("dr", c.dr, c.dr, "applied", f"target porosity {job.sand.target_porosity:.4f}")
+            except ValueError as exc:
+                note("dr", c.dr, self.spec.sand.target_relative_density, "not honoured", str(exc))
+        chamber_ok = True
+        if c.chamber_diameter is not None:
+            d0 = float(job.chamber.diameter)
+            cost = (c.chamber_diameter / d0) ** 2
+            if abs(c.chamber_diameter / d0 - 1.0) < 1e-6:
+                note("chamber_diameter", c.chamber_diameter, d0, "applied")
+            elif cost <= self.max_condition_cost:
+                try:
+                    job = self.set(job, "chamber_size", float(c.chamber_diameter))
+                    note("chamber_diameter", c.chamber_diameter, c.chamber_diameter, "applied", "zones scaled")
+                except ValueError as exc:
+                    chamber_ok = False
+                    note("chamber_diameter", c.chamber_diameter, d0, "not honoured", str(exc))
+            else:
+                chamber_ok = False
+                note("chamber_diameter", c.chamber_diameter, d0, "not honoured",
+                     f"a {c.chamber_diameter:g} m chamber needs ~{cost:.3g}x the grains of the job's {d0:g} m "
+                     f"(more than {self.max_condition_cost:g}x); Rd = {c.chamber_diameter / job.cone.diameter:.3g}"
+                     f" stated vs {d0 / job.cone.diameter:.3g} in the model")
+        if c.cone_diameter is not None:
+            dc0 = float(job.cone.diameter)
+            if abs(c.cone_diameter / dc0 - 1.0) < 1e-6:
+                note("cone_diameter", c.cone_diameter, dc0, "applied")
+            elif not chamber_ok:
+                note("cone_diameter", c.cone_diameter, dc0, "not honoured",
+                     "the chamber diameter is not honoured: the job's cone keeps Rd nearer the test's")
+            else:
+                try:
+                    job = replace(job, cone=replace(job.cone, diameter=float(c.cone_diameter)))
+                    note("cone_diameter", c.cone_diameter, c.cone_diameter, "applied")
+                except ValueError as exc:
+                    note("cone_diameter", c.cone_diameter, dc0, "not honoured", str(exc))
+        v = getattr(c, "penetration_rate", None)
+        if v is not None:
+            v0 = float(job.cone.velocity)
+            cost = v0 / v
+            if cost <= self.max_condition_cost:
+                job = replace(job, cone=replace(job.cone, velocity=float(v)))
+                note("penetration_rate", v, v, "applied")
+            else:
+                note("penetration_rate", v, v0, "not honoured",
+                     f"{v:g} m/s takes {cost:.3g}x the steps of the job's {v0:g} m/s (more than "
+                     f"{self.max_condition_cost:g}x)")
+        return job, notes
 
     def seed_of(self, params) -> int:
         return int(params.run.seed)

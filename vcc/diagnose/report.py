@@ -106,7 +106,7 @@ def _plots(diag: Diagnosis, model, out: Path) -> list[Path]:
         fig.savefig(p, dpi=110)
         plt.close(fig)
         paths.append(p)
-    if diag.fit_history:
+    if diag.fit_history and diag.fitted:
         fig, ax = plt.subplots(figsize=(5, 3.2))
         h = diag.fit_history
         ax.plot([x["value"] for x in h], [x["misfit"] for x in h], "o")
