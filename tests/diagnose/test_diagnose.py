@@ -41,6 +41,7 @@ class StandInSpec:
     strain_rate: float | None = None  # [1/s]
     axial_strain_max: float = 0.06    # [-]
     seed: int = 1
+    dense: float = 0.0                # [-] NOT a candidate: a denser sample's peak-and-soften hump + more dilation
 
 
 @dataclass
@@ -64,7 +65,9 @@ def stand_in_run(spec: StandInSpec) -> StandInResult:
     peak = (0.45 + 0.7 * mu) * (1.0 + 0.45 * shape) * (1.0 + 0.02 * a) + 0.12 * rate
     e50 = 0.004 * math.sqrt(4e8 / spec.E_mod) * (1.0 + 0.03 * c)
     sr = peak * e / (e50 + e)
-    dil = (0.2 + 0.8 * mu) * (1.0 + 0.6 * shape) * (1.0 + 0.04 * b)
+    if spec.dense:     # out-of-registry effect: a peak at 1.5 % strain that softens again (no candidate has one)
+        sr = sr * (1.0 + 0.25 * spec.dense * (e / 0.015) * np.exp(1.0 - e / 0.015))
+    dil = (0.2 + 0.8 * mu) * (1.0 + 0.6 * shape) * (1.0 + 0.04 * b) * (1.0 + 0.8 * spec.dense)
     ev = 0.5 * e50 * (1.0 - np.exp(-e / e50)) - dil * np.maximum(e - 2 * e50, 0.0)
     p = spec.confining_stress / (1.0 - sr / 3.0)
     rot = 0.25 * math.exp(-mur / 0.12) * (1.0 + 0.6 * (mu - 0.5)) * (1.0 + 0.05 * a)
@@ -99,7 +102,8 @@ def _stand_in_model(**kw):
     return dg.TriaxialModel(StandInSpec(**kw), run=stand_in_run, name="stand_in")
 
 
-FAST = dg.DiagnoseSettings(grid_points=40, repeats=1, max_fit_runs=3)
+FAST = dg.DiagnoseSettings(grid_points=40, repeats=2, max_fit_runs=3)  # 2 repeats: one underestimates the
+# double's sample scatter often enough for the absolute test to refuse a true cause (loading rate: 2.9 x noise left)
 
 
 # ============================================================================================ statistics
@@ -198,7 +202,7 @@ def test_null_case_with_the_stand_in():
     d = dg.diagnose([meas], model, settings=FAST)
     assert d.verdict == "no significant misfit", d.summary
     assert d.p_value > FAST.alpha and d.fitted is None
-    assert d.runs == 2          # baseline and the repeat: no sensitivity run is spent
+    assert d.runs == 1 + FAST.repeats    # baseline and the repeats: no sensitivity run is spent
 
 
 def test_none_explains_it_when_the_cause_is_not_a_candidate():

@@ -481,68 +481,112 @@ def _confidence(f1: float, f2: float | None, S: float, nu1: float, p: float, p_a
 
 
 # ------------------------------------------------------------------------------------------ two causes
-def _axis(c: Candidate, pts: list, z_of, u_center: float, lo: float, hi: float, n_grid: int = 41):
-    """One candidate's effect along its fit coordinate from its runs ``pts`` [(u, value, observed)]: grid of u
-    and the residual on it minus the baseline's (quadratic through the three runs nearest ``u_center``,
-    linear through two; a discrete candidate: its options' runs)."""
+def _axis(c: Candidate, pts: list, z_of, n_grid: int = 61):
+    """A second candidate's effect along its fit coordinate from the baseline and its sensitivity runs ``pts``
+    [(u, value, observed)], the first the baseline: grid of u and z(u) - z(baseline) on it (quadratic through
+    three runs, linear through two, within the bounds and the runs' range widened by half of it each side --
+    interpolation, as the two-parameter fit has no bracket to protect it; a discrete candidate: its options'
+    runs)."""
     z0 = z_of(pts[0][2])
     if c.scale == "discrete":
-        us = np.array([q[0] for q in pts])
-        Z = np.vstack([z_of(q[2]) - z0 for q in pts])
-        return us, Z
-    near = sorted(pts, key=lambda q: abs(q[0] - u_center))[:3]
-    u = np.array([q[0] for q in near])
-    Zp = np.vstack([z_of(q[2]) for q in near])
+        return np.array([q[0] for q in pts]), np.vstack([z_of(q[2]) - z0 for q in pts])
+    u0 = pts[0][0]
+    u = np.array([q[0] for q in pts])
+    Zp = np.vstack([z_of(q[2]) for q in pts])
     deg = min(len(u) - 1, 2)
-    span = float(np.ptp([q[0] for q in pts])) or 1.0
-    g = np.linspace(max(lo, min(q[0] for q in pts) - span), min(hi, max(q[0] for q in pts) + span), n_grid)
-    coef = np.linalg.lstsq(np.vander(u - u_center, deg + 1, increasing=True), Zp, rcond=None)[0]
-    G = np.vander(g - u_center, deg + 1, increasing=True) @ coef
-    return g, G - z0
+    rng_u = float(np.ptp(u)) or 1.0
+    lo, hi = c.u_bounds()
+    # a 'ratio' candidate (the rate) never below its runs: a slower run costs more than the baseline
+    u_lo = float(u.min()) if c.scale == "ratio" else float(u.min()) - 0.5 * rng_u
+    g = np.linspace(max(lo, u_lo), min(hi, float(u.max()) + 0.5 * rng_u), n_grid)
+    coef = np.linalg.lstsq(np.vander(u - u0, deg + 1, increasing=True), Zp, rcond=None)[0]
+    return g, np.vander(g - u0, deg + 1, increasing=True) @ coef - z0
 
 
-def _pair_predict(z0, w, ga, A, gb, B, offset=None):
-    """Best (ua, ub) of the additive model z = z0 + A(ua) + B(ub) (+ offset): indices and J / J0."""
-    tot = z0[None, None, :] + A[:, None, :] + B[None, :, :]
-    if offset is not None:
-        tot = tot + offset[None, None, :]
-    J = np.sum(w * tot * tot, axis=2) / max(np.sum(w), 1e-300)
-    i, j = np.unravel_index(int(np.argmin(J)), J.shape)
-    J0 = _wdot(z0, z0, w)
-    return int(i), int(j), float(J[i, j] / J0) if J0 > 0 else 1.0
-
-
-def _fit_pair(comp, model, p0, ca, cb, pts_a, pts_b, ua_c, ub_c, b0, cache, settings, tag):
-    """Joint fit of two candidates: the additive model through their own runs predicts the best pair; it is run,
-    the model's error at that point is added as an offset (defect correction) and the prediction repeated, up
-    to ``pair_fit_runs`` runs. Returns (value_a, value_b, observed, predicted fraction, history)."""
-    z0, w = comp.residual(b0)
+def _second_cause(comp, za, w, cb, pts_b):
+    """The best move of a second candidate on top of the first's fit (residual ``za``): z = za + B(ub), B from
+    the second's runs about the baseline. Returns (ub, J / J(za), grid, B)."""
     z_of = lambda o: comp.residual(o)[0]   # noqa: E731
-    ga, A = _axis(ca, pts_a, z_of, ua_c, *ca.u_bounds())
-    gb, B = _axis(cb, pts_b, z_of, ub_c, *cb.u_bounds())
-    i, j, jr = _pair_predict(z0, w, ga, A, gb, B)
-    predicted = max(1.0 - jr, 0.0)
-    best, hist, offset, seen = None, [], None, set()
-    for _ in range(settings.pair_fit_runs):
-        if (i, j) in seen:
+    gb, B = _axis(cb, pts_b, z_of)
+    tot = za[None, :] + B
+    J = np.sum(w * tot * tot, axis=1) / max(np.sum(w), 1e-300)
+    k = int(np.argmin(J))
+    Ja = _wdot(za, za, w)
+    return float(gb[k]), float(J[k] / Ja) if Ja > 0 else 1.0, gb, B
+
+
+def _fit_pair(comp, model, p0, ca, cb, a_best, a_pts, pts_b, cache, settings, tag):
+    """Joint fit of two candidates from the first's single fit ``a_best`` = (u, value, observed): the second's
+    predicted move on top of it (:func:`_second_cause`) is run, then Gauss-Newton steps on both coordinates
+    (the first's column a secant through its nearest other run, the second's from its runs; Broyden-updated
+    with each new run), up to ``pair_fit_runs`` runs; the best run (the single fit included) wins. Returns
+    (value_a, value_b, observed, history)."""
+    z_of = lambda o: comp.residual(o)[0]   # noqa: E731
+    ua, va, oa = a_best
+    za, w = comp.residual(oa)
+    ub0 = pts_b[0][0]
+    ub, _, gb, B = _second_cause(comp, za, w, cb, pts_b)
+    best = (va, cb.from_u(ub0), oa, comp.misfit(oa))
+    hist = [{"values": [va, best[1]], "misfit": best[3], "run": "single fit"}]
+    # Jacobian columns at the single fit
+    disc_a, disc_b = ca.scale == "discrete", cb.scale == "discrete"
+    others = [q for q in a_pts if q[0] != ua]
+    if disc_a or not others:
+        ja = None
+    else:
+        qn = min(others, key=lambda q: abs(q[0] - ua))
+        ja = (za - z_of(qn[2])) / (ua - qn[0])
+    x = np.array([ua, ub0])
+    zx = za
+    target = np.array([ua, ub])
+    lo = np.array(ca.u_bounds()), np.array(cb.u_bounds())
+    for it in range(settings.pair_fit_runs):
+        va_n, vb_n = ca.from_u(target[0]), cb.from_u(target[1])
+        if any(abs(h["values"][0] - va_n) < 1e-12 * (1 + abs(va_n)) and
+               abs(h["values"][1] - vb_n) < 1e-12 * (1 + abs(vb_n)) for h in hist):
             break
-        seen.add((i, j))
-        va, vb = ca.from_u(ga[i]), cb.from_u(gb[j])
         try:
-            pp = model.set(model.set(p0, ca.name, va), cb.name, vb)
+            pp = model.set(model.set(p0, ca.name, va_n), cb.name, vb_n)
         except ValueError as exc:
-            hist.append({"values": [va, vb], "misfit": None, "run": "refused", "reason": str(exc)})
+            hist.append({"values": [va_n, vb_n], "misfit": None, "run": "refused", "reason": str(exc)})
             break
-        o = cache.get(model, pp, f"{tag} pair {ca.name}={va:.4g}, {cb.name}={vb:.4g}")
+        o = cache.get(model, pp, f"{tag} pair {ca.name}={va_n:.4g}, {cb.name}={vb_n:.4g}")
         m = comp.misfit(o)
-        hist.append({"values": [va, vb], "misfit": m, "run": "pair fit"})
-        if best is None or m < best[3]:
-            best = (va, vb, o, m)
-        offset = z_of(o) - (z0 + A[i] + B[j])
-        i, j, _ = _pair_predict(z0, w, ga, A, gb, B, offset)
-    if best is None:
-        return None
-    return best[0], best[1], best[2], predicted, hist
+        hist.append({"values": [va_n, vb_n], "misfit": m, "run": "pair fit"})
+        znew = z_of(o)
+        if m < best[3]:
+            best = (va_n, vb_n, o, m)
+        if it == settings.pair_fit_runs - 1:
+            break
+        # Gauss-Newton on the coordinates that can move, from the best run so far
+        cols, idx = [], []
+        if ja is not None:
+            cols.append(ja)
+            idx.append(0)
+        if not disc_b:
+            k = int(np.argmin(np.abs(gb - target[1])))
+            k2 = min(max(k, 1), gb.size - 2)
+            cols.append((B[k2 + 1] - B[k2 - 1]) / (gb[k2 + 1] - gb[k2 - 1]))
+            idx.append(1)
+        if not cols:
+            break
+        Jm = np.vstack(cols).T                          # (n, k)
+        # Broyden: the model's error along the last move
+        dx = (target - x)[idx]
+        if np.any(dx != 0):
+            err = (znew - zx) - Jm @ dx
+            Jm = Jm + np.outer(err, dx) / float(dx @ dx)
+        zb_best = z_of(best[2])
+        xb = np.array([ca.to_u(best[0]), cb.to_u(best[1])])
+        sw = np.sqrt(w)
+        step = np.linalg.lstsq(Jm * sw[:, None], -zb_best * sw, rcond=None)[0]
+        x, zx = target.copy(), znew
+        new = xb.copy()
+        new[idx] = xb[idx] + step
+        for d in (0, 1):
+            new[d] = min(max(new[d], lo[d][0]), lo[d][1])
+        target = new
+    return best[0], best[1], best[2], hist
 
 
 # ------------------------------------------------------------------------------------------ diagnose
@@ -655,25 +699,30 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
             f"{adequacy['p']:.3g} (worst: {adequacy['worst']})")
         chosen = [(b.name, value)]
         chosen_obs = {primary.name: obs_fit, **held}
+        single_ok = f1 >= settings.min_explained and adequacy["adequate"]
         if not significant:
             verdict = "no significant misfit"
-        elif f1 >= settings.min_explained and adequacy["adequate"]:
-            verdict = "cause" if confidence >= settings.min_confidence else "ambiguous"
         else:
-            verdict = "none explains it"
-            # 4c. two causes at once: pairs of the best few, predicted by the additive model, the best run jointly
-            pool = [r for r in ranking[:settings.pair_top]]
-            if len(pool) >= 2:
+            verdict = ("cause" if confidence >= settings.min_confidence else "ambiguous") if single_ok else \
+                "none explains it"
+            # 4c. two causes at once, only when the best single fails the absolute test (parsimony: a single
+            # cause the test accepts is never replaced by a pair): a second candidate on top of it, predicted
+            # from its runs, fitted jointly; named when the pair passes the test
+            pool = list(ranking)      # the best single first; any other may be the second cause
+            if settings.pair_top >= 2 and len(pool) >= 2 and not single_ok:
                 pair = _try_pairs(pool, comp_p, comps, model, p0, params, tests, primary.name, cands, sens, fits,
                                   b0, cache, settings, S, nu, p, say)
-            if pair is not None and pair["explained"] >= settings.min_explained and pair["adequacy"]["adequate"]:
+            if (pair is not None and pair["explained"] >= settings.min_explained and pair["adequacy"]["adequate"]
+                    ):
                 verdict = "two causes" if pair["confidence"] >= settings.min_confidence else "ambiguous"
                 confidence, parts = pair["confidence"], pair["confidence_parts"]
                 adequacy = pair["adequacy"]
                 chosen = [(pair["candidates"][0], pair["values"][0]), (pair["candidates"][1], pair["values"][1])]
                 chosen_obs = pair.pop("_obs")
+                pair["chosen"] = True
             elif pair is not None:
                 pair.pop("_obs", None)
+                pair["chosen"] = False
         if verdict in ("cause", "ambiguous", "two causes") or settings.fit_anyway:
             cause = " + ".join(n for n, _ in chosen)
             extended_obs = chosen_obs
@@ -724,53 +773,56 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
 
 def _try_pairs(pool, comp_p, comps, model, p0, params, tests, primary, cands, sens, fits, b0, cache, settings,
                S, nu, p, say):
-    """Predict every pair of ``pool`` by the additive model of their own runs, fit the best jointly, test it
-    (adequacy with k = 2) and score it against the next-best pair's prediction and the best single."""
-    z0, w = comp_p.residual(b0)
-    z_of = lambda o: comp_p.residual(o)[0]   # noqa: E731
+    """A second cause on top of the best single fit: every other candidate of ``pool`` predicted on top of it
+    (:func:`_second_cause`; a candidate that explains little alone may be the second cause), the best
+    ``pair_tries`` fitted jointly with it (:func:`_fit_pair`), tested (adequacy with k = 2) and scored against
+    the runner-up (the other pairs, fitted or predicted, and the best single alone)."""
+    a = pool[0].name
+    ca = cands[a]
+    va, oa, _, a_pts = fits[a]
+    za, w = comp_p.residual(oa)
+    m0 = comp_p.misfit(b0)
 
     def pts_of(n):
-        if n in fits:
-            return fits[n][3]
         c = cands[n]
         v0 = model.get(p0, n)
         return [(c.to_u(v0), v0, b0)] + [(c.to_u(v), v, o) for v, o in sens[n]]
 
-    def centre(n):
-        c = cands[n]
-        return c.to_u(fits[n][0]) if n in fits else c.to_u(model.get(p0, n))
-
     preds = []
-    for ia in range(len(pool)):
-        for ib in range(ia + 1, len(pool)):
-            a, b = pool[ia].name, pool[ib].name
-            ca, cb = cands[a], cands[b]
-            ga, A = _axis(ca, pts_of(a), z_of, centre(a), *ca.u_bounds())
-            gb, B = _axis(cb, pts_of(b), z_of, centre(b), *cb.u_bounds())
-            _, _, jr = _pair_predict(z0, w, ga, A, gb, B)
-            preds.append((1.0 - jr, a, b))
+    for r in pool[1:]:
+        _, jr, _, _ = _second_cause(comp_p, za, w, cands[r.name], pts_of(r.name))
+        # explained fraction of the baseline misfit^2 by the pair (first's fit, then the second on top)
+        preds.append((1.0 - jr * (comp_p.misfit(oa) / m0) ** 2, r.name))
     preds.sort(reverse=True)
-    say("pairs (predicted): " + ", ".join(f"{a}+{b} {f:.2f}" for f, a, b in preds))
-    f_pred, a, b = preds[0]
-    res = _fit_pair(comp_p, model, p0, cands[a], cands[b], pts_of(a), pts_of(b), centre(a), centre(b), b0, cache,
-                    settings, primary)
-    if res is None:
-        return None
-    va, vb, o, _, hist = res
-    held = _held_out_runs(cache, model, params, tests, primary, [(a, va), (b, vb)])
-    adq = _adequacy(comps, {primary: o, **held}, primary, 2, settings)
-    f_ab = _explained(comp_p, b0, o)
+    say("pairs (predicted): " + ", ".join(f"{a}+{b} {f:.2f}" for f, b in preds))
+    tried = []
     single = {r.name: r.score for r in pool}
-    # the pair against its runner-up: the next pair's prediction or the best single, whichever is higher
-    runner = max([x[0] for x in preds[1:]] + [max(single.values())])
-    conf, parts = _confidence(f_ab, runner, S, nu[0], p, adq["p"], settings)
-    say(f"pair {a} = {va:.4g} + {b} = {vb:.4g}: explains {f_ab:.2f}, misfit {adq['misfit']:.2f} x noise, "
-        f"adequacy p = {adq['p']:.3g}")
-    return {"candidates": [a, b], "values": [va, vb], "explained": f_ab, "predicted": f_pred,
-            "alone": {a: single[a], b: single[b]}, "gain": {a: f_ab - single[b], b: f_ab - single[a]},
-            "misfit_after": adq["misfit"], "adequacy": adq, "confidence": conf, "confidence_parts": parts,
-            "history": hist, "pairs_predicted": [{"pair": [x, y], "predicted": f} for f, x, y in preds],
-            "_obs": {primary: o, **held}}
+    for f_pred, b in preds[:settings.pair_tries]:
+        cb = cands[b]
+        va2, vb, o, hist = _fit_pair(comp_p, model, p0, ca, cb, (ca.to_u(va), va, oa), a_pts, pts_of(b), cache,
+                                     settings, primary)
+        held = _held_out_runs(cache, model, params, tests, primary, [(a, va2), (b, vb)])
+        adq = _adequacy(comps, {primary: o, **held}, primary, 2, settings)
+        f_ab = _explained(comp_p, b0, o)
+        say(f"pair {a} = {va2:.4g} + {b} = {vb:.4g}: explains {f_ab:.2f}, misfit {adq['misfit']:.2f} x noise, "
+            f"adequacy p = {adq['p']:.3g}")
+        tried.append({"candidates": [a, b], "values": [va2, vb], "explained": f_ab, "predicted": f_pred,
+                      "alone": {a: single[a], b: single[b]}, "gain": {a: f_ab - single[b], b: f_ab - single[a]},
+                      "alone_misfit": {a: comp_p.misfit(oa),
+                                       b: comp_p.misfit(fits[b][1]) if b in fits else None},
+                      "misfit_after": adq["misfit"], "adequacy": adq, "history": hist,
+                      "pairs_predicted": [{"pair": [a, x], "predicted": f} for f, x in preds],
+                      "_obs": {primary: o, **held}})
+    # the best fitted pair (adequate first), scored against the runner-up: the other pairs (fitted, else
+    # predicted) and the best single alone -- two pairs that fit alike make the verdict ambiguous
+    tried.sort(key=lambda x: (x["adequacy"]["adequate"], x["explained"]), reverse=True)
+    out = tried[0]
+    others = [x["explained"] for x in tried[1:]] + [f for f, b in preds[len(tried):]] + [single[a]]
+    out["confidence"], out["confidence_parts"] = _confidence(out["explained"], max(others), S, nu[0], p,
+                                                             out["adequacy"]["p"], settings)
+    out["others"] = [{"candidates": x["candidates"], "values": x["values"], "explained": x["explained"],
+                      "misfit_after": x["misfit_after"], "adequacy_p": x["adequacy"]["p"]} for x in tried[1:]]
+    return out
 
 
 def _summary(verdict, cause, confidence, p, S, ranking, fitted, results, model, adequacy=None, best_fit=None,
@@ -808,7 +860,7 @@ def _summary(verdict, cause, confidence, p, S, ranking, fitted, results, model, 
                              + _remaining_words(pair["adequacy"]) + ".")
             lines.append("The data hold an effect none of the candidates describes (or a condition of the test "
                          "the model does not honour).")
-    elif verdict == "two causes" or (verdict == "ambiguous" and pair is not None and " + " in (cause or "")):
+    elif pair is not None and pair.get("chosen"):
         a, b = pair["candidates"]
         lines.append(f"Two causes{' (ambiguous)' if verdict == 'ambiguous' else ''}: {a} + {b} jointly explain "
                      f"{100 * pair['explained']:.0f} % of the misfit ({a} alone {100 * pair['alone'][a]:.0f} %, "

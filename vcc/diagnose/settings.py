@@ -28,10 +28,12 @@ class DiagnoseSettings:
     max_causes_fitted: int = 2       # [-] if the best fails to explain the misfit, fit the next (up to this many)
     alpha_fit: float = 0.01          # [-] adequacy: a fit whose remaining misfit noise gives with p below this
     #                                  does not explain the data ('none explains it')
-    adequate_p: float = 0.05         # [-] adequacy p at or above this: full confidence; below: x p / adequate_p
+    adequate_p: float = 0.1          # [-] adequacy p at or above this: full confidence; below: x p / adequate_p;
+    #                                  below it a pair of causes is tried as well
     single_candidate_cap: float = 0.7  # [-] the relative part of the confidence with no other candidate to beat
-    pair_top: int = 3                # [-] when no single cause is adequate, pairs of the best this many are tried
-    pair_fit_runs: int = 2           # [-] runs spent fitting the best pair jointly
+    pair_top: int = 2                # [-] < 2: no pairs (two causes at once are not tried)
+    pair_fit_runs: int = 2           # [-] runs spent fitting a pair jointly
+    pair_tries: int = 2              # [-] pairs fitted (best predicted first) until one is adequate
 
     def __post_init__(self):
         checks = {"grid_points": self.grid_points >= 5, "repeats": self.repeats >= 0,
@@ -41,12 +43,13 @@ class DiagnoseSettings:
                   "scalar_noise_floor": self.scalar_noise_floor >= 0, "alpha_fit": 0.0 < self.alpha_fit < 1.0,
                   "adequate_p": self.alpha_fit <= self.adequate_p <= 1.0,
                   "single_candidate_cap": 0.0 <= self.single_candidate_cap <= 1.0,
-                  "pair_top": self.pair_top >= 0, "pair_fit_runs": self.pair_fit_runs >= 1}
+                  "pair_top": self.pair_top >= 0, "pair_fit_runs": self.pair_fit_runs >= 1,
+                  "pair_tries": self.pair_tries >= 1}
         allowed = {"grid_points": ">= 5", "repeats": ">= 0", "alpha": "in (0, 1)", "min_explained": "in [0, 1]",
                    "min_confidence": "in [0, 1]", "max_fit_runs": ">= 0", "fit_tol": "> 0",
                    "noise_floor": ">= 0", "scalar_noise_floor": ">= 0", "alpha_fit": "in (0, 1)",
                    "adequate_p": "in [alpha_fit, 1]", "single_candidate_cap": "in [0, 1]", "pair_top": ">= 0",
-                   "pair_fit_runs": ">= 1"}
+                   "pair_fit_runs": ">= 1", "pair_tries": ">= 1"}
         for k, ok in checks.items():
             if not ok:
                 raise ValueError(f"DiagnoseSettings.{k} = {getattr(self, k)!r}: must be {allowed[k]}")
