@@ -480,3 +480,155 @@ def test_cli_refuses_measured_depths_outside_the_simulated_range_before_simulati
     err = capsys.readouterr().err
     assert rc == 2 and CALLS == []
     assert "deep" in err and "0.5" in err and "0.12" in err and "depth" in err, err
+
+
+# ============================================================================================ trust (issue #15)
+# Data from the analytic stand-in (stand_in_run) unless said otherwise. Before the absolute test, diagnose named
+# 'friction' with confidence 1.00 on the out-of-registry 'dense' case below and 0.98 at dense = 0.5, and gave a
+# lone candidate ~1.00 (measured on main 685ba26 with these very data).
+TRUST = dg.DiagnoseSettings(grid_points=40, repeats=2, max_fit_runs=3)
+
+
+def _stand_in_measured(seed=77, rng=5, **truth):
+    model = _stand_in_model()
+    meas = measured_from(stand_in_run(replace(model.spec, seed=seed, **truth)), "m", 100e3, rng=rng)
+    return model, meas
+
+
+@pytest.mark.parametrize("dense, seed", [(1.0, 77), (1.0, 78), (1.5, 79)])
+def test_an_effect_outside_the_registry_ends_as_none_explains_it(dense, seed):
+    """The stand-in with a denser sample's peak-and-soften hump (StandInSpec.dense: no candidate makes one) +
+    noise: every candidate removes much of the misfit (friction ~80 %), but none leaves noise behind, so the
+    verdict says so, quotes what is left and gives the best a low confidence."""
+    model, meas = _stand_in_measured(seed=seed, rng=seed - 72, dense=dense)
+    d = dg.diagnose([meas], model, settings=TRUST)
+    assert d.p_value < TRUST.alpha
+    assert d.verdict == "none explains it" and d.cause is None and d.fitted is None, d.summary
+    assert d.confidence < 0.2 and d.best_fit["confidence"] < 0.2, d.summary
+    assert not d.adequacy["adequate"] and d.adequacy["p"] < TRUST.alpha_fit
+    assert d.best_fit["misfit_after"] > 2.0                    # in noise units
+    assert "no candidate explains it" in d.summary and "% RMS off" in d.summary and "x noise" in d.summary
+    assert d.best_fit["explained"] > 0.5                      # the old relative score would have named it
+
+
+def test_a_weaker_effect_outside_the_registry_is_at_most_ambiguous():
+    """A weaker hump (dense 0.7, 4.8 x noise before): friction leaves 2.65 x noise, which noise leaves with p ~
+    0.03 on these few degrees of freedom -- not rejected at alpha_fit, so 'ambiguous', but its confidence is low
+    (0.20; it was 0.98 before the absolute test at dense 0.5)."""
+    model, meas = _stand_in_measured(dense=0.7)
+    d = dg.diagnose([meas], model, settings=TRUST)
+    assert d.verdict in ("ambiguous", "none explains it"), d.summary
+    assert d.confidence < 0.3, d.summary
+
+
+def test_a_lone_candidate_does_not_get_a_high_confidence_by_itself():
+    """One candidate offered: the true one (friction) fits to the noise level but has nothing to beat, so its
+    confidence is capped (single_candidate_cap 0.7); a wrong lone candidate (stiffness, for a hidden friction)
+    ends low."""
+    model, meas = _stand_in_measured(friction=0.75)
+    d = dg.diagnose([meas], model, candidates=["friction"], settings=TRUST)
+    assert d.cause == "friction" and d.adequacy["adequate"], d.summary
+    assert d.confidence <= TRUST.single_candidate_cap + 1e-12 and d.confidence_parts["relative"] <= 0.7
+    assert abs(d.fitted["value"] - 0.75) < 0.08, d.summary
+    d = dg.diagnose([meas], model, candidates=["contact_stiffness"], settings=TRUST)
+    assert d.verdict == "none explains it" and d.confidence < 0.2, d.summary
+
+
+def test_two_causes_are_fitted_jointly():
+    """Rolling resistance (rotations, peak, dilation) and contact stiffness (strain to peak) hidden together:
+    the best single (rolling resistance) fails the absolute test, the pair passes it; both values recovered."""
+    for seed in (77, 78):
+        model, meas = _stand_in_measured(seed=seed, rng=seed - 72, mu_r=0.3, E_mod=1e8)
+        d = dg.diagnose([meas], model, settings=TRUST)
+        assert d.verdict == "two causes", d.summary
+        assert set(d.cause.split(" + ")) == {"rolling_resistance", "contact_stiffness"}, d.summary
+        vals = dict(zip(d.pair["candidates"], d.pair["values"]))
+        assert abs(vals["rolling_resistance"] - 0.3) < 0.06, d.summary
+        assert 1 / 1.3 < vals["contact_stiffness"] / 1e8 < 1.3, d.summary
+        assert d.pair["adequacy"]["adequate"] and d.pair["misfit_after"] < 1.5
+        assert d.best_fit["adequacy_p"] < TRUST.alpha_fit      # the single alone was refused
+        assert d.confidence >= TRUST.min_confidence
+        assert "Two causes" in d.summary and "on top of" in d.summary
+        assert d.fitted["second"]["candidate"] in vals and d.tests[0].misfit_after < 0.25 * d.tests[0].misfit_before
+
+
+def test_stated_bc_removes_the_lateral_boundary_candidate():
+    """cpt_double data made with BC3 in a file that states BC1 (and no chamber the model cannot honour): BC3
+    would contradict the file, so it is not offered at all; the verdict cannot be 'lateral boundary'."""
+    base = _small_job()
+    truth = replace(base, boundary=replace(base.boundary, bc="BC3"), run=replace(base.run, seed=3))
+    meas = _cpt_measured(truth, "bc3_in_a_bc1_file", 8)
+    model = dg.CPTModel(base, cpt_double)
+    d = dg.diagnose([meas], model, candidates=["friction", "lateral_boundary"], settings=TRUST)
+    assert [r.name for r in d.ranking] == ["friction"]
+    assert d.screened == [{"candidate": "lateral_boundary", "action": "not offered", "reason": d.screened[0]["reason"]}]
+    assert "bc = 1" in d.screened[0]["reason"]
+    assert d.cause != "lateral_boundary" and "lateral_boundary not offered" in d.summary
+    # a file silent on the chamber size keeps BC3 out: only a stated, unhonoured larger chamber lets it in
+    meas2 = _cpt_measured(truth, "bc3_big_chamber", 8, chamber_diameter=1.2)
+    d2 = dg.diagnose([meas2], model, candidates=["friction", "lateral_boundary"], settings=TRUST)
+    r = next(x for x in d2.ranking if x.name == "lateral_boundary")
+    assert r.role == "stand-in" and "stand-in for a chamber larger" in r.label
+
+
+def test_conditions_are_applied_or_reported_before_anything_is_compared():
+    """Every stated condition either enters the model or is reported 'not honoured' with the reason; a stated
+    but unhonoured condition narrows its candidate towards the stated value."""
+    from vcc.element.triaxial import TriaxialSpec
+    base = _small_job()                                  # chamber 0.3 m, cone 17.8 mm at 0.1 m/s
+    model = dg.CPTModel(base, cpt_double)
+    c = ms.CPTConditions(sigma_v=200e3, sigma_h=90e3, bc=3, dr=0.7, chamber_diameter=0.45, cone_diameter=0.02,
+                         penetration_rate=0.02)
+    t = ms.MeasuredCPT(name="c", depth=np.linspace(0.05, 0.1, 10), qc=np.full(10, 5e6), conditions=c)
+    job, notes = model.apply_conditions(t)
+    assert job.boundary.sigma_v == 200e3 and job.boundary.sigma_h == 90e3 and job.boundary.bc == "BC3"
+    assert job.sand.relative_density == 0.7 and notes["dr"].status == "applied"
+    assert job.chamber.diameter == 0.45 and job.zones.outer_radii[-1] == pytest.approx(0.225)   # cost 2.25 x
+    assert job.cone.diameter == 0.02 and notes["cone_diameter"].status == "applied"
+    assert notes["penetration_rate"].status == "not honoured" and job.cone.velocity == 0.1     # 5 x the steps
+    assert "5x the steps" in notes["penetration_rate"].reason
+    # a chamber too big to run: not honoured, the cone kept (Rd nearer the test's), chamber_size narrowed
+    c2 = replace(c, bc=1, chamber_diameter=1.2, cone_diameter=0.0356, penetration_rate=None)
+    t2 = replace(t, conditions=c2)
+    job2, notes2 = model.apply_conditions(t2)
+    assert notes2["chamber_diameter"].status == "not honoured" and job2.chamber.diameter == 0.3
+    assert notes2["cone_diameter"].status == "not honoured" and job2.cone.diameter == base.cone.diameter
+    _, _, cands, screened = __import__("vcc.diagnose.diagnosis", fromlist=["_setup"])._setup(
+        [t2], model, ["chamber_size", "lateral_boundary", "friction"], 0)
+    assert cands["chamber_size"].lower == pytest.approx(0.3) and cands["chamber_size"].upper == pytest.approx(1.2)
+    assert {x["candidate"]: x["action"] for x in screened} == {"chamber_size": "narrowed",
+                                                                "lateral_boundary": "stand-in"}
+    # triaxial: sigma3, platen friction, aspect ratio and a rate the model can run are applied; Dr, the
+    # absolute size and a lab rate (I ~ 1e-9, millions of times slower) are reported
+    spec = TriaxialSpec(**REAL_SPEC)
+    tx = dg.TriaxialModel(spec)
+    m = measured_from(stand_in_run(StandInSpec()), "t", 200e3, 0)
+    cond = ms.TriaxialConditions(confining_stress=200e3, dr=0.8, platen_friction=0.0, specimen_height=0.1,
+                                 specimen_diameter=0.05, strain_rate=1e-5)
+    p, n = tx.apply_conditions(replace(m, conditions=cond))
+    assert p.confining_stress == 200e3 and p.wall_friction == 0.0 and p.aspect_ratio == 2.0
+    assert n["dr"].status == "not honoured" and n["specimen_height"].status == "not honoured"
+    assert n["strain_rate"].status == "not honoured" and p.inertial_number == spec.inertial_number
+    i_lab = 1e-5 * 1e-3 / math.sqrt(200e3 / 2500.0)
+    assert n["strain_rate"].parameter_value == pytest.approx(i_lab)
+    _, _, cands, screened = __import__("vcc.diagnose.diagnosis", fromlist=["_setup"])._setup(
+        [replace(m, conditions=cond)], tx, None, 0)
+    assert "loading_rate" not in cands            # faster contradicts the file, slower costs 16x
+    assert {x["candidate"] for x in screened} == {"loading_rate"}
+    fast = replace(cond, strain_rate=0.5 * 3e-3 * math.sqrt(200e3 / 2500.0) / 1e-3)   # I = 1.5e-3: 2x slower
+    p, n = tx.apply_conditions(replace(m, conditions=fast))
+    assert n["strain_rate"].status == "applied" and p.inertial_number == pytest.approx(1.5e-3)
+    _, _, cands, _ = __import__("vcc.diagnose.diagnosis", fromlist=["_setup"])._setup(
+        [replace(m, conditions=fast)], tx, None, 0)
+    assert "loading_rate" not in cands            # the rate is known: nothing to fit
+
+
+def test_the_registry_keeps_extensions_recalibrations_and_conditions_apart():
+    cats = {n: c.category for n, c in dg.CANDIDATES.items()}
+    assert cats == {"rolling_resistance": "extension", "friction": "recalibration",
+                    "contact_stiffness": "recalibration", "loading_rate": "recalibration",
+                    "lateral_boundary": "condition", "chamber_size": "condition"}
+    rr = dg.CANDIDATES["rolling_resistance"]
+    assert rr.role(0.0) == "extension" and rr.role(0.2) == "recalibration"   # on a free-rotation baseline
+    with pytest.raises(ValueError, match="Candidate.category"):
+        dg.Candidate("x", "x", "-", "r", ("cpt",), "linear", 0, 1, step=0.1, category="tweak")

@@ -9,7 +9,12 @@ what the model runs with and whether the model honours it:
 * ``'not honoured'``: the model cannot run at it (a chamber diameter or a strain rate whose run would cost more
   than the model allows, a relative density the model has no e_min / e_max for, the absolute size of an
   element test): the note says why and with what the model runs instead. The report lists these first: a
-  misfit may come from them.
+  misfit may come from them. Where the model's value measurably differs from the stated one (``differs``: a
+  chamber or a rate not run; a stated porosity the baseline's sample misses by more than its sample-to-sample
+  scatter, checked after the baseline run by :func:`check_porosity`; a strain rate whose model inertial number
+  is above the quasi-static 1e-3), no cause can be told from that difference, so the confidence of any cause
+  is capped (``DiagnoseSettings.condition_cap``) and the verdict says why. An element test's absolute size is
+  taken not to matter (a representative volume: ``differs`` False); a Dr without a porosity is unknown (None).
 
 :func:`screen` then removes a candidate whose parameter *is* a stated condition (``Candidate.condition``):
 
@@ -24,7 +29,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, replace
 
-__all__ = ["ConditionNote", "screen"]
+__all__ = ["ConditionNote", "screen", "check_porosity"]
 
 
 @dataclass(frozen=True)
@@ -38,6 +43,8 @@ class ConditionNote:
     reason: str = ""          # why it is not honoured / how it is applied
     parameter_value: object = None   # the stated value in the candidate parameter's units (where they differ)
     model_parameter_value: object = None  # the model's value in those units
+    differs: bool | None = None      # not honoured and measurably different from the model's (None: unknown);
+    #                                  a True one caps the confidence (DiagnoseSettings.condition_cap)
 
     def __post_init__(self):
         if self.status not in ("applied", "not honoured"):
@@ -52,7 +59,7 @@ class ConditionNote:
 
     def to_dict(self) -> dict:
         return {"name": self.name, "stated": self.stated, "model": self.model, "status": self.status,
-                "reason": self.reason}
+                "reason": self.reason, "differs": self.differs}
 
 
 def _fmt(v) -> str:
@@ -95,6 +102,8 @@ def screen(cands: dict, notes: dict, model, params) -> tuple[dict, list[dict]]:
         target = s.parameter_value if s.parameter_value is not None else s.stated
         try:
             v0 = model.get(params, n)
+            if target != target:      # NaN: the stated value has no counterpart in the parameter's units
+                raise ValueError
             lo, hi = sorted((float(v0), float(target)))
         except (TypeError, ValueError):
             log.append({"candidate": n, "action": "not offered",
@@ -125,3 +134,19 @@ def screen(cands: dict, notes: dict, model, params) -> tuple[dict, list[dict]]:
                     "reason": f"the file states {s.name} = {_fmt(s.stated)} (not honoured: {s.reason}); "
                               f"{c.parameter} only between the model's {v0:.4g} and {target:.4g}"})
     return kept, log
+
+
+def check_porosity(note: ConditionNote, base, repeats, tol: float = 0.003) -> ConditionNote:
+    """The stated porosity against the baseline sample's (``base.scalars['initial_porosity']``): ``differs``
+    when they are more than max(tol, 3 x the repeats' scatter) apart; the note says by how much."""
+    n_model = base.scalars.get("initial_porosity") if base is not None else None
+    if n_model is None:
+        return note
+    d = [r.scalars["initial_porosity"] - n_model for r in repeats if "initial_porosity" in r.scalars]
+    scatter = float((sum(x * x for x in d) / len(d)) ** 0.5) if d else 0.0
+    lim = max(tol, 3.0 * scatter)
+    diff = float(note.stated) - float(n_model)
+    differs = abs(diff) > lim
+    words = (f"the baseline's sample has n = {n_model:.4f}, {'' if differs else 'within '}{abs(diff):.4f} "
+             f"{'from' if differs else 'of'} the stated (limit {lim:.4f}: {tol:g} or 3 x the seeds' scatter)")
+    return replace(note, model=float(n_model), differs=differs, reason=note.reason + "; " + words)

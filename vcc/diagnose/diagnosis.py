@@ -56,7 +56,7 @@ import numpy as np
 
 from vcc.diagnose.candidates import CANDIDATES, Candidate, candidate
 from vcc.diagnose.compare import Comparison, build_comparison
-from vcc.diagnose.conditions import screen
+from vcc.diagnose.conditions import check_porosity, screen
 from vcc.diagnose.models import Observed, RunCache
 from vcc.diagnose.settings import DiagnoseSettings
 from vcc.diagnose.statistics import _phi, f_survival
@@ -465,10 +465,18 @@ def _remaining_words(adq: dict) -> str:
                      for k, v in adq["remaining"].items())
 
 
+def _uncovered(mismatch, named) -> list[str]:
+    """The unmet conditions [(test, condition)] that none of the ``named`` candidates models (as its own
+    condition, or as the one it stands in for): those cap the confidence."""
+    cover = {k for c in named for k in tuple(c.condition) + tuple(c.stands_in_for)}
+    return [f"{t}: {k}" for t, k in mismatch if k not in cover]
+
+
 def _confidence(f1: float, f2: float | None, S: float, nu1: float, p: float, p_adeq: float,
-                settings: DiagnoseSettings) -> tuple[float, dict]:
+                settings: DiagnoseSettings, mismatch=()) -> tuple[float, dict]:
     """Confidence = relative x (1 - p) x adequacy. relative = Phi(gap / sd(gap)) (best vs second; with no
-    second, against nothing, capped at ``single_candidate_cap``); adequacy = min(1, p_adeq / adequate_p)."""
+    second, against nothing, capped at ``single_candidate_cap``); adequacy = min(1, p_adeq / adequate_p);
+    at most ``condition_cap`` when a stated condition the model does not honour differs (``mismatch``)."""
     sd1 = 2.0 * math.sqrt(max(f1, 1e-12) / (nu1 * max(S, 1e-12)))
     if f2 is None:
         rel = min(_phi(f1 / sd1), settings.single_candidate_cap)
@@ -476,8 +484,11 @@ def _confidence(f1: float, f2: float | None, S: float, nu1: float, p: float, p_a
         sd2 = 2.0 * math.sqrt(max(f2, 1e-12) / (nu1 * max(S, 1e-12)))
         rel = _phi((f1 - f2) / math.hypot(sd1, sd2))
     adeq = min(1.0, p_adeq / settings.adequate_p)
-    return float(rel * (1.0 - p) * adeq), {"relative": float(rel), "significance": float(1.0 - p),
-                                           "adequacy": float(adeq), "adequacy_p": float(p_adeq)}
+    conf = rel * (1.0 - p) * adeq
+    if mismatch:
+        conf = min(conf, settings.condition_cap)
+    return float(conf), {"relative": float(rel), "significance": float(1.0 - p), "adequacy": float(adeq),
+                         "adequacy_p": float(p_adeq), "conditions_not_met": list(mismatch)}
 
 
 # ------------------------------------------------------------------------------------------ two causes
@@ -615,7 +626,6 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
     primary = tests[fit_on]
     applied = {t.name: _conditions(model, t) for t in tests}
     params = {n: a[0] for n, a in applied.items()}
-    conditions = {n: [v.to_dict() for v in a[1].values()] for n, a in applied.items()}
     for n, a in applied.items():
         for v in a[1].values():
             if v.status != "applied":
@@ -629,6 +639,15 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
     seed0 = model.seed_of(p0)
     repeats = [cache.get(model, model.with_seed(p0, seed0 + settings.repeat_seed_offset + i), f"repeat {i}")
                for i in range(settings.repeats)]
+    # a stated porosity the model could not target is compared with the baseline sample's
+    for t in tests:
+        notes = applied[t.name][1]
+        if "porosity" in notes and notes["porosity"].status != "applied":
+            notes["porosity"] = check_porosity(notes["porosity"], base[t.name],
+                                               repeats if t.name == primary.name else [])
+            say(f"{t.name}: {notes['porosity'].words()}")
+    conditions = {n: [v.to_dict() for v in a[1].values()] for n, a in applied.items()}
+    mismatch = [(n, v.name) for n, a in applied.items() for v in a[1].values() if v.differs]
     comp_p = build_comparison(primary, model, base[primary.name], repeats, settings)
     comps = {primary.name: comp_p}
     for t in tests:
@@ -691,7 +710,8 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
         # 4b. the absolute test: is what the best fit leaves consistent with the noise (and the held-out tests)?
         held = _held_out_runs(cache, model, params, tests, primary.name, [(b.name, value)])
         adequacy = _adequacy(comps, {primary.name: obs_fit, **held}, primary.name, 1, settings)
-        confidence, parts = _confidence(f1, f2, S, nu[0], p, adequacy["p"], settings)
+        confidence, parts = _confidence(f1, f2, S, nu[0], p, adequacy["p"], settings,
+                                        _uncovered(mismatch, [cands[b.name]]))
         best_fit = {"candidate": b.name, "parameter": b.parameter, "value": value, "explained": f1,
                     "misfit_after": adequacy["misfit"], "adequacy_p": adequacy["p"], "confidence": confidence,
                     "role": b.role, "label": b.label}
@@ -711,7 +731,7 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
             pool = list(ranking)      # the best single first; any other may be the second cause
             if settings.pair_top >= 2 and len(pool) >= 2 and not single_ok:
                 pair = _try_pairs(pool, comp_p, comps, model, p0, params, tests, primary.name, cands, sens, fits,
-                                  b0, cache, settings, S, nu, p, say)
+                                  b0, cache, settings, S, nu, p, say, mismatch)
             if (pair is not None and pair["explained"] >= settings.min_explained and pair["adequacy"]["adequate"]
                     ):
                 verdict = "two causes" if pair["confidence"] >= settings.min_confidence else "ambiguous"
@@ -772,7 +792,7 @@ def diagnose(tests, model, *, candidates=None, fit_on: int | str = 0, settings: 
 
 
 def _try_pairs(pool, comp_p, comps, model, p0, params, tests, primary, cands, sens, fits, b0, cache, settings,
-               S, nu, p, say):
+               S, nu, p, say, mismatch=()):
     """A second cause on top of the best single fit: every other candidate of ``pool`` predicted on top of it
     (:func:`_second_cause`; a candidate that explains little alone may be the second cause), the best
     ``pair_tries`` fitted jointly with it (:func:`_fit_pair`), tested (adequacy with k = 2) and scored against
@@ -819,7 +839,8 @@ def _try_pairs(pool, comp_p, comps, model, p0, params, tests, primary, cands, se
     out = tried[0]
     others = [x["explained"] for x in tried[1:]] + [f for f, b in preds[len(tried):]] + [single[a]]
     out["confidence"], out["confidence_parts"] = _confidence(out["explained"], max(others), S, nu[0], p,
-                                                             out["adequacy"]["p"], settings)
+                                                             out["adequacy"]["p"], settings,
+                                                             _uncovered(mismatch, [ca, cands[out["candidates"][1]]]))
     out["others"] = [{"candidates": x["candidates"], "values": x["values"], "explained": x["explained"],
                       "misfit_after": x["misfit_after"], "adequacy_p": x["adequacy"]["p"]} for x in tried[1:]]
     return out
@@ -836,6 +857,11 @@ def _summary(verdict, cause, confidence, p, S, ranking, fitted, results, model, 
         if bad:
             lines.append(f"Conditions of {name} the model does not honour: " + "; ".join(v.words() for v in bad)
                          + ".")
+    unmet = (parts or {}).get("conditions_not_met") or []
+    if unmet and verdict != "no significant misfit":
+        lines.append("Stated conditions the model does not meet differ from the model's (" + ", ".join(unmet) +
+                     ") and no named candidate models them: the misfit may come from them rather than from a "
+                     "candidate, so the confidence is capped.")
     for x in screened:
         if x["action"] != "narrowed":
             lines.append(f"Candidate {x['candidate']} {x['action']}: {x['reason']}.")

@@ -158,7 +158,7 @@ class TriaxialModel:
             v = getattr(c, k, None)
             if v is not None:
                 n = getattr(sp, "n_particles", None)
-                note(k, v, None, "not honoured",
+                note(k, v, None, "not honoured", differs=False, reason=
                      f"an element test of {n} grains, a representative volume: its absolute size is not the "
                      "specimen's (only the aspect ratio is kept)" if n else "the model has no specimen size")
         for k in ("dr", "porosity"):
@@ -166,7 +166,8 @@ class TriaxialModel:
             if v is not None:
                 note(k, v, None, "not honoured",
                      "the sample's density is set by its preparation (prep_friction), the model has no target "
-                     "density: compare the run's porosity")
+                     "density" + (": the baseline's porosity is compared" if k == "porosity" else
+                                  " and no e_min / e_max to compare a Dr with"))
         if c.strain_rate is not None:
             self._rate_condition(c.strain_rate, float(c.confining_stress), kw, note)
         params = replace(sp, **{k: v for k, v in kw.items() if hasattr(sp, k)})
@@ -182,7 +183,8 @@ class TriaxialModel:
             d_min, d_max, rho = (getattr(sp, k, None) for k in ("d_min", "d_max", "density"))
             if d_min is None or d_max is None or rho is None:
                 note("strain_rate", rate, getattr(sp, "inertial_number", None), "not honoured",
-                     "the model's rate is an inertial number and it has no grain size to convert")
+                     "the model's rate is an inertial number and it has no grain size to convert",
+                     parameter_value=math.nan)
                 return
             d50 = 0.5 * (d_min + d_max)
             model_v = float(sp.inertial_number)
@@ -193,10 +195,12 @@ class TriaxialModel:
             note("strain_rate", rate, rate, "applied", f"{self.rate_field} = {stated_v:.3g}",
                  parameter_value=stated_v, model_parameter_value=stated_v)
         else:
+            # a model rate still quasi-static (I < 1e-3) gives the stated (slower) rate's answer
+            i_model = model_v if self.rate_field == "inertial_number" else None
             note("strain_rate", rate, f"{self.rate_field} = {model_v:.3g}", "not honoured",
                  f"the stated rate is {self.rate_field} = {stated_v:.3g}, {cost:.3g}x slower than the job's: "
                  f"more than {self.max_condition_cost:g}x its steps", parameter_value=stated_v,
-                 model_parameter_value=model_v)
+                 model_parameter_value=model_v, differs=None if i_model is None else i_model > 1e-3)
 
     def x_max(self, params) -> float:
         """The last axial strain every run of ``params`` reaches [-]."""
@@ -300,6 +304,9 @@ class TriaxialModel:
         rb = getattr(r, "mean_rotation_band", None)
         if rb is not None and np.isfinite(rb):
             scal["mean_rotation_band"] = float(rb)
+        n0 = getattr(r, "initial_porosity", None)
+        if n0 is not None and np.isfinite(n0):
+            scal["initial_porosity"] = float(n0)      # for a stated porosity (not a compared observable)
         return Observed(x=e, curves={"stress_ratio": sr, "volumetric_strain": ev, "q": q, "p": p},
                         scalars=scal, raw=r)
 
@@ -374,7 +381,7 @@ class CPTModel:
                 job = replace(job, sand=replace(job.sand, relative_density=float(c.dr), porosity=None))
                 note("dr", c.dr, c.dr, "applied", f"target porosity {job.sand.target_porosity:.4f}")
             except ValueError as exc:
-                note("dr", c.dr, self.spec.sand.target_relative_density, "not honoured", str(exc))
+                note("dr", c.dr, self.spec.sand.target_relative_density, "not honoured", str(exc), differs=True)
         chamber_ok = True
         if c.chamber_diameter is not None:
             d0 = float(job.chamber.diameter)
@@ -387,10 +394,10 @@ class CPTModel:
                     note("chamber_diameter", c.chamber_diameter, c.chamber_diameter, "applied", "zones scaled")
                 except ValueError as exc:
                     chamber_ok = False
-                    note("chamber_diameter", c.chamber_diameter, d0, "not honoured", str(exc))
+                    note("chamber_diameter", c.chamber_diameter, d0, "not honoured", str(exc), differs=True)
             else:
                 chamber_ok = False
-                note("chamber_diameter", c.chamber_diameter, d0, "not honoured",
+                note("chamber_diameter", c.chamber_diameter, d0, "not honoured", differs=True, reason=
                      f"a {c.chamber_diameter:g} m chamber needs ~{cost:.3g}x the grains of the job's {d0:g} m "
                      f"(more than {self.max_condition_cost:g}x); Rd = {c.chamber_diameter / job.cone.diameter:.3g}"
                      f" stated vs {d0 / job.cone.diameter:.3g} in the model")
@@ -400,13 +407,14 @@ class CPTModel:
                 note("cone_diameter", c.cone_diameter, dc0, "applied")
             elif not chamber_ok:
                 note("cone_diameter", c.cone_diameter, dc0, "not honoured",
-                     "the chamber diameter is not honoured: the job's cone keeps Rd nearer the test's")
+                     "the chamber diameter is not honoured: the job's cone keeps Rd nearer the test's",
+                     differs=True)
             else:
                 try:
                     job = replace(job, cone=replace(job.cone, diameter=float(c.cone_diameter)))
                     note("cone_diameter", c.cone_diameter, c.cone_diameter, "applied")
                 except ValueError as exc:
-                    note("cone_diameter", c.cone_diameter, dc0, "not honoured", str(exc))
+                    note("cone_diameter", c.cone_diameter, dc0, "not honoured", str(exc), differs=True)
         v = getattr(c, "penetration_rate", None)
         if v is not None:
             v0 = float(job.cone.velocity)
@@ -415,7 +423,7 @@ class CPTModel:
                 job = replace(job, cone=replace(job.cone, velocity=float(v)))
                 note("penetration_rate", v, v, "applied")
             else:
-                note("penetration_rate", v, v0, "not honoured",
+                note("penetration_rate", v, v0, "not honoured", differs=True, reason=
                      f"{v:g} m/s takes {cost:.3g}x the steps of the job's {v0:g} m/s (more than "
                      f"{self.max_condition_cost:g}x)")
         return job, notes

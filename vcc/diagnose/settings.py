@@ -33,6 +33,8 @@ class DiagnoseSettings:
     single_candidate_cap: float = 0.7  # [-] the relative part of the confidence with no other candidate to beat
     pair_top: int = 2                # [-] < 2: no pairs (two causes at once are not tried)
     pair_fit_runs: int = 2           # [-] runs spent fitting a pair jointly
+    condition_cap: float = 0.5       # [-] confidence at most this when a stated condition the model does not
+    #                                  honour measurably differs from the model's (vcc.diagnose.conditions)
     pair_tries: int = 2              # [-] pairs fitted (best predicted first) until one is adequate
 
     def __post_init__(self):
@@ -44,12 +46,12 @@ class DiagnoseSettings:
                   "adequate_p": self.alpha_fit <= self.adequate_p <= 1.0,
                   "single_candidate_cap": 0.0 <= self.single_candidate_cap <= 1.0,
                   "pair_top": self.pair_top >= 0, "pair_fit_runs": self.pair_fit_runs >= 1,
-                  "pair_tries": self.pair_tries >= 1}
+                  "pair_tries": self.pair_tries >= 1, "condition_cap": 0.0 <= self.condition_cap <= 1.0}
         allowed = {"grid_points": ">= 5", "repeats": ">= 0", "alpha": "in (0, 1)", "min_explained": "in [0, 1]",
                    "min_confidence": "in [0, 1]", "max_fit_runs": ">= 0", "fit_tol": "> 0",
                    "noise_floor": ">= 0", "scalar_noise_floor": ">= 0", "alpha_fit": "in (0, 1)",
                    "adequate_p": "in [alpha_fit, 1]", "single_candidate_cap": "in [0, 1]", "pair_top": ">= 0",
-                   "pair_fit_runs": ">= 1", "pair_tries": ">= 1"}
+                   "pair_fit_runs": ">= 1", "pair_tries": ">= 1", "condition_cap": "in [0, 1]"}
         for k, ok in checks.items():
             if not ok:
                 raise ValueError(f"DiagnoseSettings.{k} = {getattr(self, k)!r}: must be {allowed[k]}")
