@@ -253,6 +253,7 @@ def test_held_out_test_is_predicted_and_report_written(tmp_path):
     assert js["tests"][1]["misfit_after"] < js["tests"][1]["misfit_before"]
     md = paths["markdown"].read_text()
     assert "## Candidate causes" in md and "friction" in md
+    assert "## Absolute test" in md and "## Conditions of the tests" in md and "### Recalibrations" in md
     for p in paths["png"]:
         assert p.stat().st_size > 5000
     # the extended job is a vcc triaxial job (vcc.element.triaxial.load_job) with the fitted friction
@@ -373,15 +374,16 @@ HIDDEN = {
 }
 
 
-def _measured_run(spec, name, rng=11):
+def _measured_run(spec, name, rng=11, state_porosity=False):
     """'Measured' data: the real simulator with the hidden effect, plus Gaussian noise (1 % of p0 on q, 1e-4
-    on eps_v, 2 % on the rotation)."""
+    on eps_v, 2 % on the rotation); ``state_porosity``: the file states the sample's porosity, as a lab does."""
     from vcc.element.triaxial import run_triaxial
     r = run_triaxial(spec)
+    cond = {"porosity": float(r.initial_porosity)} if state_porosity else {}
     return ms.triaxial_from_arrays(name, r.axial_strain, r.q, r.p, r.volumetric_strain, spec.confining_stress,
                                    mean_rotation_band=r.mean_rotation_band, noise_q=0.01 * spec.confining_stress,
                                    noise_eps_v=1e-4, noise_rotation=0.02, rng=rng,
-                                   source=f"vcc.element.triaxial seed {spec.seed}, hidden effect, + noise")
+                                   source=f"vcc.element.triaxial seed {spec.seed}, hidden effect, + noise", **cond)
 
 
 @pytest.fixture(scope="module")
@@ -455,6 +457,27 @@ def test_null_case_with_the_real_simulator(real):
     assert d.verdict == "no significant misfit", d.summary
     assert d.p_value > REAL.alpha and d.fitted is None and d.runs == 0
     assert d.tests[0].misfit_before < 2.0
+
+
+@pytest.mark.slow
+def test_an_effect_outside_the_registry_with_the_real_simulator(real):
+    """The real simulator (500 grains), the 'measured' sample prepared looser (prep_friction 0.3 instead of
+    0.05: n 0.461 vs 0.434) -- a condition of the test no candidate describes. Before #15 diagnose named the
+    contact stiffness, 'cause', confidence 0.85 (E_mod 4e8 -> 1.17e8, 4.13 -> 2.04 x noise). The absolute test
+    alone cannot refuse it (2.04 x noise on ~5 degrees of freedom: p 0.16), but the file states the porosity,
+    the model cannot target it and its sample misses it by 0.027 (limit 0.009): the confidence is capped, and
+    nothing is named as a confident cause."""
+    import time
+    t0 = time.perf_counter()
+    meas = _measured_run(replace(real.spec, seed=MEASURED_SEED, prep_friction=0.3), "loose", state_porosity=True)
+    d = dg.diagnose([meas], real.model, settings=REAL, cache=real.cache)
+    _report("loose (out of registry)", d, time.perf_counter() - t0)
+    assert d.p_value < REAL.alpha, d.summary
+    assert d.verdict in ("none explains it", "ambiguous"), d.summary
+    assert d.confidence <= REAL.condition_cap + 1e-12, d.summary
+    note = next(n for n in d.conditions["loose"] if n["name"] == "porosity")
+    assert note["status"] == "not honoured" and note["differs"] is True
+    assert "porosity" in d.summary and "capped" in d.summary
 
 
 # ====================================================================== data the simulation cannot reach (issue #17 item 14)
@@ -534,7 +557,7 @@ def test_a_lone_candidate_does_not_get_a_high_confidence_by_itself():
     assert d.verdict == "none explains it" and d.confidence < 0.2, d.summary
 
 
-def test_two_causes_are_fitted_jointly():
+def test_two_causes_are_fitted_jointly(tmp_path):
     """Rolling resistance (rotations, peak, dilation) and contact stiffness (strain to peak) hidden together:
     the best single (rolling resistance) fails the absolute test, the pair passes it; both values recovered."""
     for seed in (77, 78):
@@ -550,6 +573,11 @@ def test_two_causes_are_fitted_jointly():
         assert d.confidence >= TRUST.min_confidence
         assert "Two causes" in d.summary and "on top of" in d.summary
         assert d.fitted["second"]["candidate"] in vals and d.tests[0].misfit_after < 0.25 * d.tests[0].misfit_before
+    paths = dg.write_report(d, model, tmp_path)
+    md = paths["markdown"].read_text()
+    assert "## Two causes at once" in md and "### Extensions" in md and "named." in md
+    ext = paths["job"].read_text()
+    assert "rolling_resistance" in ext and "contact_stiffness" in ext          # both in the extended job
 
 
 def test_stated_bc_removes_the_lateral_boundary_candidate():
@@ -632,3 +660,34 @@ def test_the_registry_keeps_extensions_recalibrations_and_conditions_apart():
     assert rr.role(0.0) == "extension" and rr.role(0.2) == "recalibration"   # on a free-rotation baseline
     with pytest.raises(ValueError, match="Candidate.category"):
         dg.Candidate("x", "x", "-", "r", ("cpt",), "linear", 0, 1, step=0.1, category="tweak")
+
+
+def test_rolling_resistance_from_shape_is_an_extension_of_a_free_rotation_baseline(tmp_path):
+    """With a sphericity distribution given, switching rolling resistance on from free rotation gives every
+    grain its own mu_r = a psi^b (the law scaled to the fitted mean), not one constant; the extended job is a
+    valid vcc triaxial job with that preset; the ranking calls it an extension."""
+    from vcc.element.triaxial import TriaxialSpec, load_job
+    from vcc.analysis.shape import expected_mu_r, rotation_preset, RollingFrictionLaw
+    spec = TriaxialSpec(**dict(REAL_SPEC, mu_r=None))            # free rotation
+    model = dg.TriaxialModel(spec, sphericity="variable_high")
+    assert model.get(spec, "rolling_resistance") == 0.0
+    ext = model.set(spec, "rolling_resistance", 0.3)
+    assert ext.rotation_preset == "variable_high" and ext.mu_r is None
+    src = rotation_preset("variable_high").sphericity_source
+    assert expected_mu_r(src, RollingFrictionLaw(ext.rolling_a, ext.rolling_b)) == pytest.approx(0.3, rel=1e-9)
+    assert dg.CANDIDATES["rolling_resistance"].role(model.get(spec, "rolling_resistance")) == "extension"
+    assert "per grain from the psi distribution" in model.parameter_note("rolling_resistance", 0.3)
+    p = tmp_path / "ext.toml"
+    p.write_text(dumps_toml(model.job_dict(ext, "ext", "extension")))
+    assert load_job(p).spec.rotation_preset == "variable_high"
+    # without a distribution it stays one mu_r for all grains (the former behaviour)
+    assert dg.TriaxialModel(spec).set(spec, "rolling_resistance", 0.3).mu_r == 0.3
+    with pytest.raises(ValueError, match="TriaxialModel.sphericity"):
+        dg.TriaxialModel(spec, sphericity="free")
+    # chamber jobs: shape.sphericity (a preset) with the law scaled to the mean
+    job = _small_job()
+    cm = dg.CPTModel(job, cpt_double, sphericity="ticino")
+    j2 = cm.set(replace(job, shape=replace(job.shape, rotation="free", sphericity=None, mu_r=None)),
+                "rolling_resistance", 0.3)
+    assert j2.shape.sphericity == "ticino" and j2.shape.mu_r is None
+    assert cm.get(j2, "rolling_resistance") == pytest.approx(0.3, rel=1e-9)

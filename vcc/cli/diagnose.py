@@ -61,6 +61,11 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--alpha", type=float, default=0.01, help="significance level (default 0.01)")
     p.add_argument("--cpt-simulator", default=None, metavar="MODULE:FUNCTION",
                    help="the CPT simulator for chamber jobs: a callable job -> (depth, qc, fs)")
+    p.add_argument("--sphericity", default=None, metavar="NAME",
+                   help="the extension 'rolling resistance from shape' on a free-rotation baseline takes mu_r per "
+                   "grain from this psi distribution (triaxial: a variable rotation preset such as "
+                   "variable_high; chamber: a shape.sphericity preset such as ticino or a psi CSV); default: "
+                   "one mu_r for every grain")
     p.add_argument("--no-cache", action="store_true", help="do not read or write OUT/runs")
     return p
 
@@ -72,7 +77,7 @@ def main(argv=None) -> int:
         out = output_folder(args.out)
         tests = [read_measured(m) for m in args.measured]
         sim = import_callable(args.cpt_simulator) if args.cpt_simulator else None
-        model = load_model(args.job, cpt_simulator=sim)
+        model = load_model(args.job, cpt_simulator=sim, sphericity=args.sphericity)
         settings = DiagnoseSettings(repeats=args.repeats, max_fit_runs=args.max_fit_runs, alpha=args.alpha)
         cands = args.candidates.split(",") if args.candidates else None
         check_coverage(tests, model)

@@ -2,9 +2,20 @@
 
 Pipeline (one call of :func:`diagnose`):
 
-1. **Baseline.** For every measured test the model's parameters are set to the test's conditions
-   (``Model.params_for``) and simulated (or read from the run cache). The comparison grid is the measured axial
-   strain (triaxial) or depth (CPT) range, ``grid_points`` points.
+0. **Conditions first** (:mod:`vcc.diagnose.conditions`). Every condition each measured file states is put into
+   the model before anything is compared (``Model.apply_conditions``): sigma3, platen friction, aspect ratio,
+   strain rate (triaxial); sigma_v, sigma_h, BC, Dr, chamber and cone diameter, penetration rate (CPT). A
+   condition the model cannot run (too costly, no such parameter) is reported 'not honoured' with the reason;
+   where it measurably differs from the model's (a chamber or rate not run, a stated porosity the baseline
+   sample misses by more than the seeds' scatter) the confidence of any cause that does not model it is
+   capped at ``condition_cap``. A candidate whose parameter is a stated, honoured condition is not offered
+   (the file says BC1: BC3 is not a cause); a stated but unhonoured one narrows it to between the model's and
+   the stated value; a candidate that contradicts a stated condition is offered only as a named stand-in for
+   another stated condition the model cannot honour (BC3 as a stand-in for the larger chamber), reported and
+   scored as that stand-in.
+1. **Baseline.** For every measured test the model's parameters at the test's conditions are simulated (or
+   read from the run cache). The comparison grid is the measured axial strain (triaxial) or depth (CPT) range,
+   ``grid_points`` points.
 2. **Noise.** Per observable and grid point, sigma^2 = sigma_sample^2 + sigma_rough^2 + sigma_given^2:
    ``sigma_sample`` from ``repeats`` baseline runs with other seeds (sample-to-sample variability: the
    difference of two samples is what measured minus baseline is made of when the model is right; a running RMS
@@ -17,28 +28,47 @@ Pipeline (one call of :func:`diagnose`):
    The misfit is significant when S = misfit^2 exceeds what noise gives: under "the model is right" S follows
    F(nu1, nu2) (nu1 = sum n_eff, nu2 = degrees of freedom of the noise estimate, Satterthwaite), p-value by a
    fixed-seed Monte Carlo; significant if p < ``alpha``.
-4. **Causes.** A registry of candidate extensions (:data:`CANDIDATES`: rolling resistance / grain shape,
-   interparticle friction, contact stiffness, loading rate, and for CPTs the lateral boundary BC1/BC3 and the
-   chamber size), each with its parameter, physical bounds and rationale. Each candidate's effect is
-   *measured by simulation*: two runs with its parameter stepped (one each side, or both faster for the
-   loading rate; same seed as the baseline, so the sample cancels) give the residual vector z(u) at three
-   points of its fit coordinate u (the value, or its ln for scale-like parameters), interpolated per component
-   by a quadratic. The misfit predicted along u is minimised within the bounds and 3x the span of the runs:
-   ``predicted`` = the fraction of the misfit norm^2 that move removes (the noise-weighted projection of the
-   misfit on the candidate's sensitivity, with its curvature). The contenders (within ``verify_margin`` of the
-   best) are then fitted briefly (``verify_runs`` runs each) and ranked by the fraction they *reach*
-   (``fitted``). Confidence = Phi(gap / sd(gap)) x (1 - p): the gap between best and second against its noise
-   sd (d explained ~ 2 sqrt(f / (nu1 S))), times the significance. Verdict: 'no significant misfit' (p >=
-   alpha), 'none explains it' (best < ``min_explained``), 'ambiguous' (confidence < ``min_confidence``) or
-   'cause'.
-5. **Extend and measure the gain.** The named candidate's parameter is fitted with ``max_fit_runs`` runs
-   (a 1-D search on the misfit: Gauss-Newton secant steps on the misfit vector until the best run is
-   bracketed by worse ones, then the vertex of the parabola through the bracket; bounds and refused values
-   respected; the best run wins). If the best fit explains less than ``min_explained``, the next candidate is
-   fitted (up to ``max_causes_fitted``). Gain = misfit before / after, on the fitted test and on held-out
-   tests (fit on one, predict the others). The extended model is written as a job file (TOML).
-6. **Report.** ``diagnosis.md`` with PNG figures, ``diagnosis.json`` (cause, confidence, ranking, fitted
-   parameters, misfit before/after per test) and ``extended_job.toml`` in the output folder.
+4. **Causes.** A registry of candidates (:data:`CANDIDATES`), kept apart as extensions (a mechanism the baseline
+   lacks: rolling resistance on a free-rotation baseline), recalibrations (friction, contact stiffness, rate) and
+   conditions of the test (lateral boundary, chamber size), each with its parameter, physical bounds and
+   rationale. Each candidate's effect is *measured by simulation*: two runs with its parameter stepped (same
+   seed as the baseline, so the sample cancels) give z(u) at three points of its fit coordinate u,
+   interpolated by a quadratic; ``predicted`` = the fraction of the misfit norm^2 the best move removes. The
+   contenders (within ``verify_margin`` of the best) are fitted briefly and ranked by the fraction they
+   *reach*; the best is then fitted with ``max_fit_runs`` runs (1-D Gauss-Newton secant steps, then the vertex
+   of the bracketing parabola).
+5. **The absolute test** (what makes the confidence mean something when the truth is not a candidate). After the
+   best fit, is what is left consistent with the noise? Checks, each an F test of S_after = misfit^2 against
+   F(nu1', nu2) with the noise model of step 2: the fit test as a whole (nu1' = nu1 - k for k fitted
+   parameters), each observable of it on its own (F(n_eff, nu_noise): a cause that buys the peak with the
+   dilation fails here) and each held-out test, predicted by the fitted value (F(nu1, nu2) of that test; a
+   compensating cause does not carry to another stress). p_adeq = min(1, K min p_i), the Bonferroni bound over
+   the K checks. The fit *explains* the data when p_adeq >= ``alpha_fit``. Assumptions: the noise model of step
+   2 is right (residuals Gaussian, the seeds' scatter a fair sample of the sample-to-sample variability -- with
+   one or two repeats it is a poor one, which nu2 carries, so use >= 2); the fitted parameter is linear enough
+   near its optimum that it takes ~k degrees of freedom; curves count as n_eff = N / tau values, so a smooth
+   systematic residual must be several x noise to be refused (a few degrees of freedom per curve: a residual of
+   2 x noise on ~5 of them has p ~ 0.15). The verdict quotes what is left per observable, in per cent RMS of
+   the measured values and in noise units.
+6. **Confidence** = relative x (1 - p) x adequacy, capped by unmet conditions (step 0): relative =
+   Phi(gap / sd(gap)) of the best against the runner-up (sd of an explained fraction ~ 2 sqrt(f / (nu1 S)));
+   with a single candidate there is nothing to beat and relative is capped at ``single_candidate_cap``;
+   adequacy = min(1, p_adeq / ``adequate_p``) -- a fit that leaves more than noise cannot be trusted however
+   well it beats the others. Verdict: 'no significant misfit' (p >= alpha); 'cause' (the best explains at
+   least ``min_explained``, passes the absolute test and confidence >= ``min_confidence``); 'ambiguous' (it
+   passes but the confidence is lower); 'two causes' (below); else 'none explains it' -- no candidate, alone
+   or paired, leaves the data at the noise level: the summary says so, quotes the misfit left (per cent and
+   noise units) and the best candidate's (low) confidence, and nothing is fitted into the model.
+7. **Two causes.** Only when the best single cause fails the absolute test (parsimony): every other candidate is
+   predicted on top of the best's fit (its sensitivity runs added to the fit's residual), the ``pair_tries``
+   best are fitted jointly (Gauss-Newton on both coordinates from the single fit, Broyden-updated,
+   ``pair_fit_runs`` runs each) and tested (adequacy with k = 2, held-out tests run with both values). An
+   adequate pair is named ('two causes', or 'ambiguous' if another pair fits about as well), with the gain of
+   each: the fraction explained alone, jointly and on top of the other.
+8. **Extend and measure the gain.** The named cause(s) are written into the model (a job file, TOML); gain =
+   misfit before / after, on the fitted test and on held-out tests.
+9. **Report.** ``diagnosis.md`` with PNG figures (conditions, absolute test, candidates by kind, pair),
+   ``diagnosis.json`` and ``extended_job.toml`` in the output folder.
 
 Models. :class:`TriaxialModel` wraps ``vcc.element.triaxial.run_triaxial`` (a frozen ``TriaxialSpec``, varied with
 ``dataclasses.replace``). :class:`CPTModel` wraps any :class:`CPTSimulator` -- a callable taking a

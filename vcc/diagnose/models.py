@@ -98,8 +98,15 @@ class TriaxialModel:
     x_unit = "-"
 
     def __init__(self, spec, run: Callable | None = None, name: str = "triaxial", share_preparation: bool = True,
-                 max_condition_cost: float = 4.0):
+                 max_condition_cost: float = 4.0, sphericity: str | None = None):
         self._prepare = None
+        # the extension 'rolling resistance from the grains' shape' on a free-rotation baseline: a variable
+        # rotation preset (vcc.analysis.shape.ROTATION_PRESETS, e.g. 'variable_high' = Hostun's psi) whose psi
+        # distribution gives mu_r per grain, the law scaled to the fitted mean; None: one mu_r for every grain
+        if sphericity is not None and not rotation_preset(sphericity).variable:
+            raise ValueError(f"TriaxialModel.sphericity = {sphericity!r}: must be a variable rotation preset "
+                             "(a sphericity distribution), e.g. 'variable_low' or 'variable_high'")
+        self.sphericity = sphericity
         self.max_condition_cost = float(max_condition_cost)   # [-] a stated condition costing more is not run
         if run is None:
             run = run_triaxial
@@ -268,6 +275,11 @@ class TriaxialModel:
                 # keep the sphericity distribution (the grains' shape), scale the law: mean mu_r = value
                 m0 = self._mean_mu_r(params)
                 return replace(params, rolling_a=float(params.rolling_a) * value / m0)
+            if pr.rotation_mode == "free" and self.sphericity is not None:
+                # the extension: per-grain mu_r from the psi distribution, its law scaled to the mean value
+                p1 = replace(params, rotation_preset=self.sphericity, mu_r=None)
+                m0 = self._mean_mu_r(p1)
+                return replace(p1, rolling_a=float(params.rolling_a) * value / m0)
             return replace(params, mu_r=value)
         raise ValueError(f"candidate {name!r} is not a triaxial parameter")
 
@@ -275,8 +287,11 @@ class TriaxialModel:
         if name == "rolling_resistance" and value > 0:
             law = RollingFrictionLaw()
             psi = (value / law.a) ** (1.0 / law.b)
+            per_grain = getattr(self, "sphericity", None)
             return (f"mu_r = {value:.3g}: by mu_r = {law.a:g} psi^{law.b:g} the rolling friction of grains of "
-                    f"true sphericity psi = {psi:.3f}")
+                    f"true sphericity psi = {psi:.3f}" +
+                    (f"; per grain from the psi distribution of {per_grain!r} (the mean is {value:.3g})"
+                     if per_grain else ""))
         if name == "loading_rate":
             return f"{self.rate_field} = {value:.3g}"
         return ""
@@ -345,13 +360,17 @@ class CPTModel:
     x_name = "depth"
     x_unit = "m"
 
-    def __init__(self, job, simulator: CPTSimulator, name: str = "cpt", max_condition_cost: float = 4.0):
+    def __init__(self, job, simulator: CPTSimulator, name: str = "cpt", max_condition_cost: float = 4.0,
+                 sphericity: str | None = None):
         if not callable(simulator):
             raise ValueError(f"CPTModel.simulator = {simulator!r}: must be a callable job -> (depth, qc, fs)")
         self.spec = job
         self.run = simulator
         self.name = name
         self.max_condition_cost = float(max_condition_cost)   # [-] a stated condition costing more is not run
+        # the extension from a free-rotation job: shape.sphericity (a preset 'hostun', 'ticino', ... or a psi
+        # CSV) gives mu_r per grain, the law scaled to the fitted mean; None: one mu_r for every grain
+        self.sphericity = sphericity
 
     def params_for(self, test: MeasuredCPT):
         """The job at the test's conditions (:meth:`apply_conditions`)."""
@@ -399,7 +418,8 @@ class CPTModel:
                 chamber_ok = False
                 note("chamber_diameter", c.chamber_diameter, d0, "not honoured", differs=True, reason=
                      f"a {c.chamber_diameter:g} m chamber needs ~{cost:.3g}x the grains of the job's {d0:g} m "
-                     f"(more than {self.max_condition_cost:g}x); Rd = {c.chamber_diameter / job.cone.diameter:.3g}"
+                     f"(more than {self.max_condition_cost:g}x); Rd = "
+                     f"{c.chamber_diameter / (c.cone_diameter or job.cone.diameter):.3g}"
                      f" stated vs {d0 / job.cone.diameter:.3g} in the model")
         if c.cone_diameter is not None:
             dc0 = float(job.cone.diameter)
@@ -475,6 +495,10 @@ class CPTModel:
                 # keep the sphericity distribution, scale the law so the mean mu_r is ``value``
                 m0 = expected_mu_r(s.source, s.law())
                 return replace(job, shape=replace(s, law_a=s.law_a * float(value) / m0))
+            if s.rotation == "free" and self.sphericity is not None:
+                s1 = replace(s, rotation="resisted", sphericity=self.sphericity, mu_r=None)
+                m0 = expected_mu_r(s1.source, s1.law())
+                return replace(job, shape=replace(s1, law_a=s1.law_a * float(value) / m0))
             return replace(job, shape=replace(s, rotation="resisted", sphericity=None, mu_r=float(value)))
         if name == "lateral_boundary":
             return replace(job, boundary=replace(job.boundary, bc=f"BC{int(value)}"))
@@ -577,16 +601,19 @@ class RunCache:
         return obs
 
 
-def load_model(job_path, cpt_simulator: CPTSimulator | None = None, run: Callable | None = None):
+def load_model(job_path, cpt_simulator: CPTSimulator | None = None, run: Callable | None = None,
+               sphericity: str | None = None):
     """TriaxialModel (a ``vcc triaxial`` job, vcc.element.triaxial.load_job) or CPTModel (a vcc.chamber.job chamber job with
-    [chamber], [boundary], [cone] + ``cpt_simulator``)."""
+    [chamber], [boundary], [cone] + ``cpt_simulator``). ``sphericity``: the psi distribution the rolling-resistance
+    extension uses from a free-rotation baseline (a variable rotation preset for triaxial jobs, a shape.sphericity
+    preset or CSV for chamber jobs)."""
     p = Path(job_path)
     data = tomllib.loads(p.read_text(encoding="utf-8"))
     if not any(k in data for k in ("chamber", "boundary", "cone")):
         job = job_from_dict(data, source=str(p))
-        return TriaxialModel(job.spec, run=run, name=job.name)
+        return TriaxialModel(job.spec, run=run, name=job.name, sphericity=sphericity)
     job = load_chamber_job(p)
     if cpt_simulator is None:
         raise ValueError(f"{p}: a chamber (CPT) job needs a CPT simulator: pass --cpt-simulator MODULE:FUNCTION "
                          "(a callable job -> (depth, qc, fs))")
-    return CPTModel(job, cpt_simulator, name=job.name)
+    return CPTModel(job, cpt_simulator, name=job.name, sphericity=sphericity)

@@ -21,8 +21,10 @@ def write_job(diag: Diagnosis, model, path, name: str | None = None) -> Path | N
         return None
     f = diag.fitted
     nm = name or f"{model.name}_extended"
-    desc = (f"{model.name} extended by vcc diagnose: {f['candidate']} {f['parameter']} = {f['value']:.6g} "
-            f"(was {f['baseline_value']:.6g}); confidence {diag.confidence:.2f}")
+    parts = [f] + ([f["second"]] if "second" in f else [])
+    desc = (f"{model.name} extended by vcc diagnose ({diag.verdict}): " +
+            "; ".join(f"{x['candidate']} ({x.get('role', '')}) {x['parameter']} = {x['value']:.6g} "
+                      f"(was {x['baseline_value']:.6g})" for x in parts) + f"; confidence {diag.confidence:.2f}")
     text = dumps_toml(model.job_dict(diag.extended_params, nm, desc),
                       header="written by vcc diagnose; run it with the model it came from")
     p = Path(path)
@@ -128,6 +130,45 @@ def _safe(s: str) -> str:
     return "".join(ch if ch.isalnum() or ch in "-_." else "_" for ch in s)
 
 
+def _conditions_md(diag: Diagnosis) -> list[str]:
+    if not diag.conditions and not diag.screened:
+        return []
+    md = ["## Conditions of the tests (put into the model first)", "",
+          "| test | condition | stated | model | status | differs | note |", "|---|---|---|---|---|---|---|"]
+    for t, notes in diag.conditions.items():
+        for n in notes:
+            st, mv = n["stated"], n["model"]
+            fmt = lambda v: f"{v:.4g}" if isinstance(v, float) else str(v)   # noqa: E731
+            md.append(f"| {t} | {n['name']} | {fmt(st)} | {'' if mv is None else fmt(mv)} | {n['status']} | "
+                      f"{'' if n.get('differs') is None else ('yes' if n['differs'] else 'no')} | "
+                      f"{n['reason']} |")
+    md.append("")
+    if diag.screened:
+        md += ["Candidates screened by the stated conditions:", ""]
+        for x in diag.screened:
+            md.append(f"- **{x['candidate']}**: {x['action']} -- {x['reason']}")
+        md.append("")
+    return md
+
+
+def _adequacy_md(diag: Diagnosis) -> list[str]:
+    a = diag.adequacy
+    if not a:
+        return []
+    what = diag.cause or (diag.best_fit or {}).get("candidate", "")
+    md = ["## Absolute test: is what the fit leaves at the noise level?", "",
+          f"Fit tested: {what}. Combined p = {a['p']:.3g} ({'adequate' if a['adequate'] else 'NOT adequate'} at "
+          f"alpha_fit; Bonferroni over the checks). Confidence parts: " +
+          ", ".join(f"{k} {v:.2f}" if isinstance(v, float) else f"{k} {v}"
+                    for k, v in diag.confidence_parts.items()), "",
+          "| check | misfit [x noise] | nu1 | nu2 | p |", "|---|---|---|---|---|"]
+    for c in a["checks"]:
+        md.append(f"| {c['what']} | {c['misfit']:.2f} | {c['nu1']:.1f} | {c['nu2']:.1f} | {c['p']:.2g} |")
+    md += ["", "Left after the fit: " + ", ".join(f"{k} {v['percent']:.2g} % RMS ({v['noise_units']:.2f} x noise)"
+                                                for k, v in a["remaining"].items()) + ".", ""]
+    return md
+
+
 def write_report(diag: Diagnosis, model, out) -> dict:
     """diagnosis.md, diagnosis.json, PNGs and extended_job.toml in ``out``; returns their paths."""
     out = Path(out)
@@ -140,6 +181,8 @@ def write_report(diag: Diagnosis, model, out) -> dict:
     md = [f"# vcc diagnose: {model.name} ({diag.kind})", "", "## Verdict", "", f"**{diag.verdict}**" +
           (f": {diag.cause}, confidence {diag.confidence:.2f}" if diag.cause else ""), "",
           "```", diag.summary, "```", ""]
+    md += _conditions_md(diag)
+    md += _adequacy_md(diag)
     md += ["## Misfit per test", "", "| test | role | misfit before | misfit after | p (baseline) |",
            "|---|---|---|---|---|"]
     for t in diag.tests:
@@ -157,25 +200,57 @@ def write_report(diag: Diagnosis, model, out) -> dict:
         md += ["", f"![{t.name}](fit_{_safe(t.name)}.png)", ""]
     if diag.ranking:
         md += ["## Candidate causes (measured by sensitivity runs, the contenders by fitting)", "",
-               "| candidate | parameter | baseline | sensitivity runs at | predicted | best value (predicted) | "
-               "fitted | fitted value | step effect [x noise] |",
-               "|---|---|---|---|---|---|---|---|---|"]
+               "Extensions (a mechanism the baseline lacks), recalibrations (a parameter it has) and test "
+               "conditions / stand-ins are listed apart; within each, in the order of the ranking.", ""]
+        for kind, title in (("extension", "Extensions"), ("recalibration", "Recalibrations"),
+                            ("condition", "Conditions of the test"), ("stand-in", "Stand-ins")):
+            rows = [r for r in diag.ranking if r.role == kind]
+            if not rows:
+                continue
+            md += [f"### {title}", "",
+                   "| candidate | parameter | baseline | sensitivity runs at | predicted | best value (predicted) | "
+                   "fitted | fitted value | step effect [x noise] |",
+                   "|---|---|---|---|---|---|---|---|---|"]
+            for r in rows:
+                fv = "" if r.fitted is None else f"{r.fitted:.2f}"
+                fval = "" if r.fitted_value is None else f"{r.fitted_value:.4g}"
+                md.append(f"| {r.name} | {r.parameter} | {r.baseline_value:.4g} | "
+                          f"{', '.join(f'{v:.4g}' for v in r.step_values)} | {r.predicted:.2f} | "
+                          f"{r.implied_value:.4g} | {fv} | {fval} | {r.step_effect:.2f} |")
+            md.append("")
+            for r in rows:
+                if r.label:
+                    md.append(f"- **{r.name}** is offered only as a stand-in: {r.label}.")
+            md.append("")
+        md += ["![ranking](ranking.png)", ""]
         for r in diag.ranking:
-            fv = "" if r.fitted is None else f"{r.fitted:.2f}"
-            fval = "" if r.fitted_value is None else f"{r.fitted_value:.4g}"
-            md.append(f"| {r.name} | {r.parameter} | {r.baseline_value:.4g} | "
-                      f"{', '.join(f'{v:.4g}' for v in r.step_values)} | {r.predicted:.2f} | "
-                      f"{r.implied_value:.4g} | {fv} | {fval} | {r.step_effect:.2f} |")
-        md += ["", "![ranking](ranking.png)", ""]
-        for r in diag.ranking:
-            md.append(f"- **{r.name}**: {r.rationale}")
+            md.append(f"- **{r.name}** ({r.role}): {r.rationale}")
+        md.append("")
+    if diag.pair:
+        pr = diag.pair
+        a, b = pr["candidates"]
+        md += ["## Two causes at once", "",
+               f"The best single cause failed the absolute test, so a second was fitted jointly with it: "
+               f"{a} = {pr['values'][0]:.4g} + {b} = {pr['values'][1]:.4g} explain {100 * pr['explained']:.0f} % "
+               f"of the misfit ({a} alone {100 * pr['alone'][a]:.0f} %, {b} alone {100 * pr['alone'][b]:.0f} %; "
+               f"gain of {a} on top of {b} {100 * pr['gain'][a]:.0f} %, of {b} on top of {a} "
+               f"{100 * pr['gain'][b]:.0f} %) and leave {pr['misfit_after']:.2f} x noise (adequacy p = "
+               f"{pr['adequacy']['p']:.2g}); {'named' if pr.get('chosen') else 'not named'}.", ""]
+        for o in pr.get("others", []):
+            md.append(f"- also fitted: {' + '.join(o['candidates'])} = "
+                      f"{', '.join(f'{v:.4g}' for v in o['values'])}: explains {100 * o['explained']:.0f} %, "
+                      f"leaves {o['misfit_after']:.2f} x noise (p = {o['adequacy_p']:.2g})")
         md.append("")
     if diag.fitted:
+        md += ["## The extended model", ""]
         f = diag.fitted
-        unit = "" if f["unit"] == "-" else f" {f['unit']}"
-        md += ["## Extension", "", f"{f['candidate']}: {f['parameter']} = {f['value']:.4g}{unit} "
-               f"(baseline {f['baseline_value']:.4g}; {f['fit_runs']} fit runs). {f.get('note', '')}", "",
-               f"Job file: `{job.name if job else ''}`", "", "![fit history](fit_history.png)", ""]
+        for x in [f] + ([f["second"]] if "second" in f else []):
+            unit = "" if x["unit"] == "-" else f" {x['unit']}"
+            md += [f"- {x['candidate']} ({x.get('role', '')}): {x['parameter']} = {x['value']:.4g}{unit} "
+                   f"(baseline {x['baseline_value']:.4g}; {x['fit_runs']} fit runs). {x.get('note', '')}"]
+        md += ["", f"Job file: `{job.name if job else ''}`", ""]
+        if diag.fit_history and "second" not in f:
+            md += ["![fit history](fit_history.png)", ""]
     md += ["## Method", "", f"{diag.runs} simulations ({diag.run_seconds:.1f} s). Noise: sample-to-sample "
            "(repeat baseline with another seed), measured-curve roughness and the file's uncertainties; "
            f"degrees of freedom nu1 = {diag.nu[0]:.1f}, nu2 = {diag.nu[1]:.1f}. See vcc/diagnose/diagnosis.py.", ""]
