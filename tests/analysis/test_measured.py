@@ -172,3 +172,21 @@ def test_a_non_utf8_file_is_refused_naming_it(tmp_path):
     with pytest.raises(m.MeasuredDataError) as e:
         m.read_measured(f)
     assert str(f) in str(e.value) and "UTF-8" in str(e.value) and e.value.line == 1
+
+
+def test_stated_test_conditions_round_trip(tmp_path):
+    """The conditions vcc diagnose puts into the model first (issue #15): specimen size and platen friction of
+    a triaxial test, the penetration rate of a CPT, in the file's units and back in SI."""
+    t = m.triaxial_from_arrays("t", [0.0, 0.01, 0.02], [0.0, 50e3, 80e3], [100e3, 117e3, 127e3], [0, 0, 0], 100e3,
+                               specimen_height=0.14, specimen_diameter=0.07, platen_friction=0.0, porosity=0.41)
+    back = m.read_measured(m.write_measured(t, tmp_path / "t.csv")).conditions
+    assert (back.specimen_height, back.specimen_diameter, back.platen_friction) == (0.14, 0.07, 0.0)
+    assert back.aspect_ratio == pytest.approx(2.0) and back.porosity == 0.41
+    f = tmp_path / "c.csv"
+    f.write_text("# type = cpt\n# sigma_v = 100 [kPa]\n# sigma_h = 50 [kPa]\n# penetration_rate = 2 [cm/s]\n"
+                 "depth [m],qc [MPa]\n0.1,5\n0.2,6\n")
+    assert m.read_measured(f).conditions.penetration_rate == pytest.approx(0.02)
+    with pytest.raises(ValueError, match="platen_friction"):
+        m.TriaxialConditions(confining_stress=1e5, platen_friction=-0.1)
+    with pytest.raises(ValueError, match="penetration_rate"):
+        m.CPTConditions(sigma_v=1e5, sigma_h=5e4, penetration_rate=0.0)
