@@ -407,9 +407,83 @@ def wall_geometry(walls, wi, x, i, ri):
 
 
 @njit(cache=True, error_model="numpy")
-def wall_forces(n_local, x, v, w, radius, mass, mu_r, walls, wall_params, wall_ht, wall_hr, dt,
+def wall_candidates(n_local, x, radius, walls, reach, out_i, out_w):
+    """Particle-wall candidate list: the (row, wall) pairs whose surface gap may be below ``reach`` [m].
+
+    The gap is a lower bound of the true one: a plane's opening, a ring's or shaft's axial span and the
+    cone's shape are ignored (the cone is replaced by its bounding cylinder), so every pair that could touch
+    before the list is rebuilt is kept; wall_forces applies the exact geometry. Writes up to len(out_i) pairs
+    and returns how many there are (more than len(out_i): call again with larger buffers).
+    """
+    n_walls = walls.shape[0]
+    count = 0
+    cap = out_i.shape[0]
+    for i in range(n_local):
+        ri = radius[i]
+        for wi in range(n_walls):
+            kind = walls[wi, W_KIND]
+            rx = x[i, 0] - walls[wi, W_PX]
+            ry = x[i, 1] - walls[wi, W_PY]
+            rz = x[i, 2] - walls[wi, W_PZ]
+            ex = walls[wi, W_NX]
+            ey = walls[wi, W_NY]
+            ez = walls[wi, W_NZ]
+            ra = rx * ex + ry * ey + rz * ez
+            if kind == WALL_PLANE:
+                gap = ra - ri
+            else:
+                px = rx - ra * ex
+                py = ry - ra * ey
+                pz = rz - ra * ez
+                rho = math.sqrt(px * px + py * py + pz * pz)
+                big_r = walls[wi, W_RADIUS]
+                if kind == WALL_CYLINDER:
+                    gap = (big_r - rho) - ri
+                elif kind == WALL_SHAFT:
+                    gap = (rho - big_r) - ri
+                elif kind == WALL_CONE:
+                    alpha = walls[wi, W_ANGLE]
+                    tip_h = big_r * math.cos(alpha) / math.sin(alpha)
+                    dr = max(rho - big_r, 0.0)
+                    da = max(-ra, ra - tip_h, 0.0)
+                    gap = math.sqrt(dr * dr + da * da) - ri
+                else:
+                    gap = -1.0   # a kind this module does not know: always a candidate
+            if gap < reach:
+                if count < cap:
+                    out_i[count] = i
+                    out_w[count] = wi
+                count += 1
+    return count
+
+
+@njit(cache=True)
+def wall_motion(table, table0):
+    """Largest distance [m] any wall surface may have moved between two packed wall tables: the translation of
+    its point plus the change of its radius; inf when its kind, orientation, span or angle changed."""
+    moved = 0.0
+    for wi in range(table.shape[0]):
+        if (table[wi, W_KIND] != table0[wi, W_KIND] or table[wi, W_NX] != table0[wi, W_NX]
+                or table[wi, W_NY] != table0[wi, W_NY] or table[wi, W_NZ] != table0[wi, W_NZ]
+                or table[wi, W_ANGLE] != table0[wi, W_ANGLE] or table[wi, W_AMIN] != table0[wi, W_AMIN]
+                or table[wi, W_AMAX] != table0[wi, W_AMAX]):
+            return np.inf
+        dx = table[wi, W_PX] - table0[wi, W_PX]
+        dy = table[wi, W_PY] - table0[wi, W_PY]
+        dz = table[wi, W_PZ] - table0[wi, W_PZ]
+        d = math.sqrt(dx * dx + dy * dy + dz * dz)
+        if table[wi, W_KIND] != WALL_PLANE:      # a plane's W_RADIUS is its opening, ignored by the candidates
+            d += abs(table[wi, W_RADIUS] - table0[wi, W_RADIUS])
+        moved = max(moved, d)
+    return moved
+
+
+@njit(cache=True, error_model="numpy")
+def wall_forces(n_cand, cand_i, cand_w, x, v, w, radius, mass, mu_r, walls, wall_params, wall_ht, wall_hr, dt,
                 f_int, t_int, inv_q, wall_acc, wall_n, inv_qw, inv_qk):
-    """Contacts of owned particles with planes and cylinder insides, through the same contact kernel.
+    """Contacts of owned particles with planes and cylinder insides, through the same contact kernel, over the
+    particle-wall candidates (cand_i[k], cand_w[k]) of wall_candidates: a pair off the list is not touching
+    and its history is zero (it was zeroed when the contact ended, while the pair was still a candidate).
 
     A plane is a point and a unit normal pointing into the granular side; a cylinder is a point on its axis,
     a unit axis, a radius and an axial span (a ring), with particles inside. The wall is the partner j of infinite radius and mass.
@@ -418,53 +492,53 @@ def wall_forces(n_local, x, v, w, radius, mass, mu_r, walls, wall_params, wall_h
     quanta); wall_n counts its contacts. inv_q: per-particle inverse force quanta [1/N]; inv_qw, inv_qk:
     the walls' inverse force [1/N] and stiffness [m/N] quanta. Returns -1 or the row of a runaway particle.
     """
-    n_walls = walls.shape[0]
     bad = -1
-    for i in range(n_local):
+    for k in range(n_cand):
+        i = cand_i[k]
+        wi = cand_w[k]
         ri = radius[i]
-        for wi in range(n_walls):
-            overlap, nx, ny, nz, wvx, wvy, wvz = wall_geometry(walls, wi, x, i, ri)
-            if overlap <= 0.0:
-                for d in range(3):
-                    wall_ht[i, wi, d] = 0.0
-                    wall_hr[i, wi, d] = 0.0
-                continue
-            sx = ri * w[i, 0]
-            sy = ri * w[i, 1]
-            sz = ri * w[i, 2]
-            vx = wvx - v[i, 0] - (sy * nz - sz * ny)
-            vy = wvy - v[i, 1] - (sz * nx - sx * nz)
-            vz = wvz - v[i, 2] - (sx * ny - sy * nx)
-            fx, fy, fz, mx, my, mz, fn, kn, ex, ey, ez, hx, hy, hz = contact_force(
-                wall_params[wi], wall_ht[i, wi, 0], wall_ht[i, wi, 1], wall_ht[i, wi, 2],
-                wall_hr[i, wi, 0], wall_hr[i, wi, 1], wall_hr[i, wi, 2], nx, ny, nz, overlap, vx, vy, vz,
-                w[i, 0], w[i, 1], w[i, 2], ri, np.inf, mass[i], mu_r[i], dt)
-            wall_ht[i, wi, 0] = ex
-            wall_ht[i, wi, 1] = ey
-            wall_ht[i, wi, 2] = ez
-            wall_hr[i, wi, 0] = hx
-            wall_hr[i, wi, 1] = hy
-            wall_hr[i, wi, 2] = hz
-            qi = inv_q[i]
-            if not (abs(fx * qi) < _LIMIT and abs(fy * qi) < _LIMIT and abs(fz * qi) < _LIMIT):
-                bad = i
-                continue
-            qti = qi / ri
-            cx = ny * fz - nz * fy
-            cy = nz * fx - nx * fz
-            cz = nx * fy - ny * fx
-            f_int[i, 0] += _to_fixed(fx, qi)
-            f_int[i, 1] += _to_fixed(fy, qi)
-            f_int[i, 2] += _to_fixed(fz, qi)
-            t_int[i, 0] += _to_fixed(ri * cx + mx, qti)
-            t_int[i, 1] += _to_fixed(ri * cy + my, qti)
-            t_int[i, 2] += _to_fixed(ri * cz + mz, qti)
-            wall_acc[wi, 0] -= _to_fixed(fx, inv_qw)
-            wall_acc[wi, 1] -= _to_fixed(fy, inv_qw)
-            wall_acc[wi, 2] -= _to_fixed(fz, inv_qw)
-            wall_acc[wi, 3] += _to_fixed(fn, inv_qw)
-            wall_acc[wi, 4] += _to_fixed(kn, inv_qk)
-            wall_n[wi] += 1
+        overlap, nx, ny, nz, wvx, wvy, wvz = wall_geometry(walls, wi, x, i, ri)
+        if overlap <= 0.0:
+            for d in range(3):
+                wall_ht[i, wi, d] = 0.0
+                wall_hr[i, wi, d] = 0.0
+            continue
+        sx = ri * w[i, 0]
+        sy = ri * w[i, 1]
+        sz = ri * w[i, 2]
+        vx = wvx - v[i, 0] - (sy * nz - sz * ny)
+        vy = wvy - v[i, 1] - (sz * nx - sx * nz)
+        vz = wvz - v[i, 2] - (sx * ny - sy * nx)
+        fx, fy, fz, mx, my, mz, fn, kn, ex, ey, ez, hx, hy, hz = contact_force(
+            wall_params[wi], wall_ht[i, wi, 0], wall_ht[i, wi, 1], wall_ht[i, wi, 2],
+            wall_hr[i, wi, 0], wall_hr[i, wi, 1], wall_hr[i, wi, 2], nx, ny, nz, overlap, vx, vy, vz,
+            w[i, 0], w[i, 1], w[i, 2], ri, np.inf, mass[i], mu_r[i], dt)
+        wall_ht[i, wi, 0] = ex
+        wall_ht[i, wi, 1] = ey
+        wall_ht[i, wi, 2] = ez
+        wall_hr[i, wi, 0] = hx
+        wall_hr[i, wi, 1] = hy
+        wall_hr[i, wi, 2] = hz
+        qi = inv_q[i]
+        if not (abs(fx * qi) < _LIMIT and abs(fy * qi) < _LIMIT and abs(fz * qi) < _LIMIT):
+            bad = i
+            continue
+        qti = qi / ri
+        cx = ny * fz - nz * fy
+        cy = nz * fx - nx * fz
+        cz = nx * fy - ny * fx
+        f_int[i, 0] += _to_fixed(fx, qi)
+        f_int[i, 1] += _to_fixed(fy, qi)
+        f_int[i, 2] += _to_fixed(fz, qi)
+        t_int[i, 0] += _to_fixed(ri * cx + mx, qti)
+        t_int[i, 1] += _to_fixed(ri * cy + my, qti)
+        t_int[i, 2] += _to_fixed(ri * cz + mz, qti)
+        wall_acc[wi, 0] -= _to_fixed(fx, inv_qw)
+        wall_acc[wi, 1] -= _to_fixed(fy, inv_qw)
+        wall_acc[wi, 2] -= _to_fixed(fz, inv_qw)
+        wall_acc[wi, 3] += _to_fixed(fn, inv_qw)
+        wall_acc[wi, 4] += _to_fixed(kn, inv_qk)
+        wall_n[wi] += 1
     return bad
 
 

@@ -14,7 +14,8 @@ from domain import Box, SerialDomain
 from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance, ViscousDamping
 from vcc.engine.errors import SimulationError
 from vcc.engine.failure import write_state
-from vcc.engine.forces import FIXED_POINT_BITS, WALL_FIXED_POINT_BITS, contact_counts, pair_energy, pair_forces, wall_forces
+from vcc.engine.forces import (FIXED_POINT_BITS, WALL_FIXED_POINT_BITS, contact_counts, pair_energy, pair_forces,
+                               wall_candidates, wall_forces, wall_motion)
 from vcc.engine.integrate import ROT_FIXED, ROT_FREE, ROT_RESISTED, bad_particles, drift, kick
 from vcc.engine.neighbor import build_pairs, carry_history, contact_history, owned_first, spatial_order
 from vcc.engine.particles import Particles
@@ -145,6 +146,13 @@ class Simulation:
         self.rebuilds = 0
         self.wall_acc = np.zeros((max(len(self.walls), 1), 5), np.int64)
         self.wall_n = np.zeros(max(len(self.walls), 1), np.int64)
+        # particle-wall candidates (vcc.engine.forces.wall_candidates), rebuilt with the pair list and whenever a
+        # wall has moved half a skin since the last build: the wall loop costs the grains near walls only
+        self.wall_cand_i = np.zeros(0, np.int32)
+        self.wall_cand_w = np.zeros(0, np.int32)
+        self.n_wall_candidates = 0
+        self.wall_list_builds = 0
+        self._wall_table0 = None
         self.phase_seconds = dict.fromkeys(PHASES, 0.0)
         self._force_failure = []
         if self.domain.size > 1:
@@ -218,6 +226,7 @@ class Simulation:
         s.add_walls(n_new)
         self.wall_acc = np.zeros((n_new, 5), np.int64)
         self.wall_n = np.zeros(n_new, np.int64)
+        self._wall_table0 = None
         # the new walls may widen the fixed-point range: re-express the last forces in the new quanta
         inv_q = 2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local])
         if not np.array_equal(inv_q, self.inv_q):
@@ -319,6 +328,7 @@ class Simulation:
         self.trow = np.concatenate([np.arange(s.n_local, dtype=np.int32), ghost_owner[: s.n_ghost].astype(np.int32)])
         self._set_quanta(2.0**FIXED_POINT_BITS / self._force_scale(s.radius[: s.n_local]))
         self.rebuilds += 0 if first else 1
+        self._wall_table0 = None     # rows moved and particles may have migrated: the wall list is rebuilt
         t3 = time.perf_counter()
         self.phase_seconds["halo"] += t2 - t1
         self.phase_seconds["neighbor"] += (t1 - t0) + (t3 - t2)
@@ -395,9 +405,13 @@ class Simulation:
         wbad = -1
         if self.walls:
             table = np.array([w.pack() for w in self.walls])
+            t0w = self._wall_table0
+            if t0w is None or t0w.shape != table.shape or wall_motion(table, t0w) > 0.5 * self.skin:
+                self._build_wall_candidates(table)
             self.wall_acc[:] = 0
             self.wall_n[:] = 0
-            wbad = wall_forces(n, s.x, s.v, s.w, s.radius, s.mass, s.mu_r, table, self.wall_params,
+            wbad = wall_forces(self.n_wall_candidates, self.wall_cand_i, self.wall_cand_w, s.x, s.v, s.w,
+                               s.radius, s.mass, s.mu_r, table, self.wall_params,
                                s.wall_ht, s.wall_hr, dt, s.f_int, s.t_int, self.inv_q, self.wall_acc,
                                self.wall_n, 1.0 / self.q_wall, 1.0 / self.q_stiff)
             acc = self.domain.sum_int(self.wall_acc)
@@ -409,6 +423,25 @@ class Simulation:
         self.phase_seconds["walls"] += time.perf_counter() - t1
         # reported at the next step's collective (or by run()), so a healthy step costs no extra reduction
         self._force_failure = [r for r in (bad, wbad) if r >= 0]
+
+    def _build_wall_candidates(self, table: np.ndarray) -> None:
+        """The particle-wall pairs whose gap is below 1.5 skins: until the next build a particle moves at most a
+        skin from here (half a skin from its position at the last pair build, which triggers this build too,
+        on either side) and a wall half a skin (the motion trigger), so no pair off the list can touch."""
+        s = self.state
+        n = s.n_local
+        cap = max(int(1.2 * self.n_wall_candidates) + 64, self.wall_cand_i.shape[0])
+        while True:
+            if self.wall_cand_i.shape[0] < cap:
+                self.wall_cand_i = np.empty(cap, np.int32)
+                self.wall_cand_w = np.empty(cap, np.int32)
+            count = wall_candidates(n, s.x, s.radius, table, 1.5 * self.skin, self.wall_cand_i, self.wall_cand_w)
+            if count <= self.wall_cand_i.shape[0]:
+                break
+            cap = int(1.2 * count) + 64        # grow and build again: no candidate is dropped
+        self.n_wall_candidates = count
+        self._wall_table0 = table.copy()
+        self.wall_list_builds += 1
 
     def _check_force_failure(self) -> None:
         """Collective: stop every rank if any found a force runaway in the last evaluation."""
