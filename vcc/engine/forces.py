@@ -410,8 +410,9 @@ def wall_geometry(walls, wi, x, i, ri):
 def wall_candidates(n_local, x, radius, walls, reach, out_i, out_w):
     """Particle-wall candidate list: the (row, wall) pairs whose surface gap may be below ``reach`` [m].
 
-    The gap is a lower bound of the true one: a plane's opening, a ring's or shaft's axial span and the
-    cone's shape are ignored (the cone is replaced by its bounding cylinder), so every pair that could touch
+    The gap is a lower bound of the distance to the wall's surface: a plane's opening is ignored, a ring or
+    shaft is its shell over its span, the cone its bounding cylinder; the bound moves by at most what the
+    particle and the wall move (it is 1-Lipschitz in both), so every pair that could touch
     before the list is rebuilt is kept; wall_forces applies the exact geometry. Writes up to len(out_i) pairs
     and returns how many there are (more than len(out_i): call again with larger buffers).
     """
@@ -437,10 +438,12 @@ def wall_candidates(n_local, x, radius, walls, reach, out_i, out_w):
                 pz = rz - ra * ez
                 rho = math.sqrt(px * px + py * py + pz * pz)
                 big_r = walls[wi, W_RADIUS]
-                if kind == WALL_CYLINDER:
-                    gap = (big_r - rho) - ri
-                elif kind == WALL_SHAFT:
-                    gap = (rho - big_r) - ri
+                if kind == WALL_CYLINDER or kind == WALL_SHAFT:
+                    # distance to the shell of radius big_r over the span (a ring, a sleeve): radial gap on the
+                    # wall's side and axial distance beyond the span's ends
+                    dr = max(big_r - rho, 0.0) if kind == WALL_CYLINDER else max(rho - big_r, 0.0)
+                    da = max(walls[wi, W_AMIN] - ra, ra - walls[wi, W_AMAX], 0.0)
+                    gap = math.sqrt(dr * dr + da * da) - ri
                 elif kind == WALL_CONE:
                     alpha = walls[wi, W_ANGLE]
                     tip_h = big_r * math.cos(alpha) / math.sin(alpha)

@@ -152,6 +152,7 @@ class Simulation:
         self.wall_cand_w = np.zeros(0, np.int32)
         self.n_wall_candidates = 0
         self.wall_list_builds = 0
+        self.wall_reach = 1.5        # [skins] the candidates' gap bound (see _build_wall_candidates); inf: all pairs
         self._wall_table0 = None
         self.phase_seconds = dict.fromkeys(PHASES, 0.0)
         self._force_failure = []
@@ -435,7 +436,8 @@ class Simulation:
             if self.wall_cand_i.shape[0] < cap:
                 self.wall_cand_i = np.empty(cap, np.int32)
                 self.wall_cand_w = np.empty(cap, np.int32)
-            count = wall_candidates(n, s.x, s.radius, table, 1.5 * self.skin, self.wall_cand_i, self.wall_cand_w)
+            count = wall_candidates(n, s.x, s.radius, table, self.wall_reach * self.skin, self.wall_cand_i,
+                                    self.wall_cand_w)
             if count <= self.wall_cand_i.shape[0]:
                 break
             cap = int(1.2 * count) + 64        # grow and build again: no candidate is dropped
