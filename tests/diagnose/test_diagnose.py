@@ -480,6 +480,25 @@ def test_an_effect_outside_the_registry_with_the_real_simulator(real):
     assert "porosity" in d.summary and "capped" in d.summary
 
 
+@pytest.mark.slow
+def test_a_compensating_cause_fails_on_a_held_out_stress_with_the_real_simulator(real):
+    """The same looser samples (prep friction 0.3), at 100 kPa (fit) and 200 kPa (held out), the porosity NOT
+    stated: the stiffness fit that absorbs most of the 100 kPa misfit (4.13 -> 2.04 x noise) does not carry to
+    200 kPa (3.5 x noise left), so the absolute test refuses it -- while a true cause (the friction case above)
+    predicts its held-out stress (1.79 x noise, p 0.06) and stays 'cause'."""
+    import time
+    t0 = time.perf_counter()
+    m1 = _measured_run(replace(real.spec, seed=MEASURED_SEED, prep_friction=0.3), "loose_100")
+    m2 = _measured_run(replace(real.spec, seed=MEASURED_SEED + 1, prep_friction=0.3, confining_stress=200e3),
+                       "loose_200", rng=12)
+    d = dg.diagnose([m1, m2], real.model, settings=REAL, cache=real.cache)
+    _report("loose, held out at 200 kPa", d, time.perf_counter() - t0)
+    assert d.p_value < REAL.alpha, d.summary
+    assert d.verdict == "none explains it" and d.confidence < 0.2, d.summary
+    held = next(c for c in d.adequacy["checks"] if "held out" in c["what"])
+    assert held["p"] < REAL.alpha_fit and held["misfit"] > 2.5, d.adequacy
+
+
 # ====================================================================== data the simulation cannot reach (issue #17 item 14)
 CALLS = []
 

@@ -580,7 +580,11 @@ def _fit_pair(comp, model, p0, ca, cb, a_best, a_pts, pts_b, cache, settings, ta
     x = np.array([ua, ub0])
     zx = za
     target = np.array([ua, ub])
-    lo = np.array(ca.u_bounds()), np.array(cb.u_bounds())
+    # steps stay where the runs tell something: the first within the span of its runs about its fit, the
+    # second on its interpolation grid (a far step, e.g. to the stiffness bound 1e6 Pa, is costly and blind)
+    ua_all = [q[0] for q in a_pts]
+    span_a = (max(ua_all) - min(ua_all)) or 1.0
+    lo = (max(ca.u_bounds()[0], ua - span_a), min(ca.u_bounds()[1], ua + span_a)), (float(gb[0]), float(gb[-1]))
     for it in range(settings.pair_fit_runs):
         va_n, vb_n = ca.from_u(target[0]), cb.from_u(target[1])
         if any(abs(h["values"][0] - va_n) < 1e-12 * (1 + abs(va_n)) and
