@@ -147,6 +147,37 @@ class MPIDomain:
 
         self.tree = build_rcb(x, weight, lo, hi, self.size, allreduce_sum, allreduce_minmax)
 
+    def set_box(self, box: Box) -> None:
+        """A deforming periodic cell's new box: the subdomains follow it affinely along its periodic axes (cuts and
+        bounds mapped from the old box to the new, the outer bounds onto the new faces exactly), so that at the
+        next rebuild every grain, wrapped into the new box, lies in the subdomain that owns it and the ghost
+        reach is measured from boxes that tile the cell. Every rank maps the same numbers: the same tree."""
+        old = self.box
+        self.box = box
+        tree = self.tree
+        if tree is None or old is None:
+            return
+        o_lo, o_hi = np.asarray(old.lo, float), np.asarray(old.hi, float)
+        n_lo, n_hi = np.asarray(box.lo, float), np.asarray(box.hi, float)
+        scale = (n_hi - n_lo) / (o_hi - o_lo)
+
+        def remap(a, d):
+            if a == o_lo[d]:
+                return n_lo[d]
+            if a == o_hi[d]:
+                return n_hi[d]
+            return n_lo[d] + (a - o_lo[d]) * scale[d] if np.isfinite(a) else a
+
+        for d in range(3):
+            if not box.periodic[d]:
+                continue
+            for k in range(len(tree.axis)):
+                if tree.axis[k] == d:
+                    tree.cut[k] = float(remap(tree.cut[k], d))
+            for r in range(tree.n_ranks):
+                tree.lo[r, d] = remap(tree.lo[r, d], d)
+                tree.hi[r, d] = remap(tree.hi[r, d], d)
+
     def check_thickness(self, interaction_range) -> None:
         """Refuse a rank count whose subdomains are thinner than their interaction range [m] (one value, or
         one per rank)."""

@@ -30,6 +30,10 @@ class SerialDomain:
     def setup(self, state, interaction_range: float) -> None:
         """One rank keeps every particle."""
 
+    def set_box(self, box: Box) -> None:
+        """A deforming periodic cell's new box (the next rebuild wraps and images with it)."""
+        self.box = box
+
     def rebuild_halo(self, state, r_max: float, skin: float, history=None, work=None, wrap_positions=True):
         """Wrap owned particles into the box and recreate the ghosts (at neighbour-build steps only).
 

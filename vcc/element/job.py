@@ -38,6 +38,8 @@ JOB_KEYS = {
         "gsd_scale": _k("gsd_scale", "number", "the named grading's sizes times this [-]"),
         "density": _k("density", "density", "grain density [kg/m^3]"),
         "shape": _k("shape", "str", "sample shape: 'prism' (a box of six servo walls)"),
+        "boundary": _k("boundary", "str", "'walls' (six rigid servo walls, the seeds' box) or 'periodic' (a "
+                       "stress-controlled periodic cell, no walls)"),
         "aspect_ratio": _k("aspect_ratio", "number", "initial height / width of the box [-]"),
         "prep_friction": _k("prep_friction", "number", "sliding friction while the sample is made [-]"),
         "seed": _k("seed", "int", "random seed of the sample [-]"),

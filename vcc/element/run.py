@@ -54,43 +54,18 @@ import time
 import numpy as np
 
 from cone.measure import shear_inertial_number, shear_rate_for
-from vcc.analysis.shape import MU_R_SINGLE_HIGH, MU_R_SINGLE_LOW, RollingFrictionLaw, expected_mu_r, rotation_preset
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.io.checkpoint import rebuild_with_history
 from vcc.element.kinematics import accumulate_rotation, compose_rotation, local_deviatoric_strain, rotation_angle
 from vcc.element.result import RECORD_COLUMNS, _HISTORY_NAMES, TriaxialResult
+from vcc.element.periodic import run_periodic
+from vcc.element.grains import _rolling_friction, _sum_ranks
 from vcc.element.sample import (WALL_NAMES, Prepared, _attach_servos, _box_corners, _box_walls, _contact, box_strains,
                                 prepare, principal_stresses)
 from vcc.element.spec import TriaxialSpec
 
 __all__ = ["build_simulation", "run_triaxial"]
-
-# the single-value series are the mean mu_r of these sphericity presets (vcc.analysis.shape): used when a, b differ
-# from the default law
-_SINGLE_SOURCE = {"single_low": ("caicos", MU_R_SINGLE_LOW), "single_high": ("hostun", MU_R_SINGLE_HIGH)}
-_DEFAULT_LAW = RollingFrictionLaw()
-
-
-def _rolling_friction(spec: TriaxialSpec, n: int, diameters: np.ndarray):
-    """Per-grain (psi, mu_r) [-] of the shearing stage (psi None unless the series is variable)."""
-    mode = spec.rotation_mode
-    if spec.mu_r is not None:
-        return None, np.full(n, float(spec.mu_r))
-    if mode == "fixed":
-        return None, np.full(n, np.inf)   # rotations inhibited by the engine (w = 0); mu_r itself is unused
-    if mode != "resisted":
-        return None, np.zeros(n)          # free
-    pre = rotation_preset(spec.rotation_preset)
-    law = spec.law
-    rng = np.random.default_rng([spec.seed, 7])   # its own stream: the sample does not depend on the preset
-    if pre.variable:
-        return pre.assign(n, rng, law=law, sizes=diameters, size_correlation=spec.size_correlation)
-    source, value = _SINGLE_SOURCE[spec.rotation_preset]
-    if law != _DEFAULT_LAW:               # the single value follows the law: the mean of the variable series
-        value = expected_mu_r(source, law)
-    return None, np.full(n, float(value))
-
 
 def build_simulation(spec: TriaxialSpec, prep: Prepared, domain=None):
     """The shearing stage's simulation from a prepared sample: the contact model of ``spec`` (friction,
@@ -114,14 +89,11 @@ def build_simulation(spec: TriaxialSpec, prep: Prepared, domain=None):
     return sim, walls, mu_r
 
 
-def _sum_ranks(domain, a: np.ndarray) -> np.ndarray:
-    if domain.size == 1:
-        return a.copy()
-    return np.sum(domain.allgather(a), axis=0)
-
-
 def run_triaxial(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepared | None = None) -> TriaxialResult:
-    """Run the test of ``spec`` (module docstring); ``progress(stage, done, total)`` is called now and then."""
+    """Run the test of ``spec`` (module docstring); ``progress(stage, done, total)`` is called now and then.
+    ``spec.boundary = "periodic"``: the same test in a periodic cell (vcc.element.periodic)."""
+    if spec.boundary == "periodic":
+        return run_periodic(spec, domain, progress, prepared)
     prep = prepared if prepared is not None else prepare(spec, domain, progress)
     t0 = time.perf_counter()
     sim, walls, mu_r = build_simulation(spec, prep, domain)

@@ -4,18 +4,18 @@ from __future__ import annotations
 
 import math
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
-from scaling import ticino_ts4
-from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance
 from vcc.engine.neighbor import pair_keys
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.walls import PlaneWall
 from vcc.lab.measure import max_overlap_ratio, unbalanced_ratio
 from vcc.lab.servo import StressServo
+from vcc.element.grains import (Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks,  # noqa: F401
+                                 mass_median_diameter)
+from vcc.element.periodic import prepare_periodic
 from vcc.element.spec import TriaxialSpec
 
 __all__ = ["Prepared", "prepare", "box_strains", "wall_stresses", "principal_stresses", "mass_median_diameter",
@@ -59,42 +59,6 @@ def principal_stresses(walls) -> tuple[float, float]:
 # =========================================================================================================
 # the sample
 # =========================================================================================================
-def _diameters(spec: TriaxialSpec, rng) -> np.ndarray:
-    if spec.gsd is None:
-        return rng.uniform(spec.d_min, spec.d_max, spec.n_particles)
-    g = ticino_ts4()
-    if spec.gsd_scale != 1.0:
-        g = g.scaled(spec.gsd_scale)
-    return np.asarray(g.sample_diameters(n=spec.n_particles, rng=rng), float)
-
-
-def mass_median_diameter(d) -> float:
-    """d50 [m]: the diameter below which half of the solid volume lies."""
-    d = np.sort(np.asarray(d, float))
-    c = np.cumsum(d**3)
-    return float(np.interp(0.5 * c[-1], c, d))
-
-
-def _lattice(spec: TriaxialSpec, radii: np.ndarray, rng, phi: float = 0.5):
-    """Shrunk grains on a jittered cubic lattice filling a box of solid fraction <= phi at full size.
-
-    Returns positions [m], the shrink factor [-] and the box corners lo, hi [m] (lo = 0)."""
-    n = len(radii)
-    volume = float(np.sum(4.0 / 3.0 * math.pi * radii**3)) / phi
-    width = (volume / spec.aspect_ratio) ** (1.0 / 3.0)
-    a = (volume / n) ** (1.0 / 3.0)
-    nx, nz = int(math.ceil(width / a)), int(math.ceil(spec.aspect_ratio * width / a))
-    while nx * nx * nz < n:                        # rounding: one more layer
-        nz += 1
-    g = np.stack(np.meshgrid(np.arange(nx), np.arange(nx), np.arange(nz), indexing="ij"), -1).reshape(-1, 3)
-    sites = (g + 0.5) * a
-    x = sites[rng.choice(len(sites), size=n, replace=False)]
-    shrink = min(0.999, 0.45 * a / float(radii.max()))
-    room = 0.5 * a - shrink * radii                # each grain stays inside its own cell: no overlap
-    x = x + rng.uniform(-1.0, 1.0, x.shape) * (0.95 * room)[:, None]
-    return x, shrink, np.zeros(3), np.array([nx * a, nx * a, nz * a])
-
-
 def _box_walls(lo, hi, friction: float) -> list[PlaneWall]:
     """The six walls in WALL_NAMES order, normals into the box."""
     lo, hi = np.asarray(lo, float), np.asarray(hi, float)
@@ -139,34 +103,6 @@ def _attach_servos(walls, names, target: float, max_speed: float, gain: float, i
     return out
 
 
-def _contact(spec: TriaxialSpec, friction: float, rolling: bool) -> ContactModel:
-    return ContactModel(LinearSpring(E_mod=spec.E_mod, k_ratio=spec.k_ratio), friction=friction,
-                        rolling=RollingResistance(kr_factor=spec.kr_factor) if rolling else None)
-
-
-@dataclass(frozen=True, eq=False)
-class Prepared:
-    """An isotropically compressed sample at p0 (arrays ordered by global id)."""
-
-    gid: np.ndarray            # [-]
-    x: np.ndarray              # positions [m]
-    v: np.ndarray              # [m/s]
-    w: np.ndarray              # [rad/s]
-    radius: np.ndarray         # [m]
-    lo: np.ndarray             # box corners [m]
-    hi: np.ndarray
-    keys: np.ndarray           # contact history: pair keys (gid_lo << 32) | gid_hi
-    ht: np.ndarray             # tangential spring of each pair [m]
-    dt: float                  # time step [s]
-    skin: float                # neighbour skin [m]
-    d50: float                 # mass-median diameter [m]
-    porosity: float            # of the box [-]
-    coordination: float        # grain-grain contacts per grain [-]
-    steps: int                 # preparation steps [-]
-    seconds: float             # wall-clock time of the preparation [s]
-    stresses: dict             # wall name -> stress [Pa] at the end
-
-
 _CACHE: dict = {}
 _CACHE_SIZE = 8
 
@@ -177,6 +113,11 @@ def prepare(spec: TriaxialSpec, domain=None, progress=None, use_cache: bool = Tr
     key = spec.prep_key()
     if use_cache and (domain is None or domain.size == 1) and key in _CACHE:
         return _CACHE[key]
+    if spec.boundary == "periodic":
+        prep = prepare_periodic(spec, domain, progress)
+        if use_cache and (domain is None or domain.size == 1):
+            _remember(key, prep)
+        return prep
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
     d = _diameters(spec, rng)
@@ -241,7 +182,11 @@ def prepare(spec: TriaxialSpec, domain=None, progress=None, use_cache: bool = Tr
                     d50=d50, porosity=1.0 - solid / float(np.prod(hi - lo)), coordination=sim.contacts_per_particle(),
                     steps=steps, seconds=time.perf_counter() - t0, stresses=wall_stresses(walls))
     if use_cache and (domain is None or domain.size == 1):
-        while len(_CACHE) >= _CACHE_SIZE:
-            _CACHE.pop(next(iter(_CACHE)))
-        _CACHE[key] = prep
+        _remember(key, prep)
     return prep
+
+
+def _remember(key, prep) -> None:
+    while len(_CACHE) >= _CACHE_SIZE:
+        _CACHE.pop(next(iter(_CACHE)))
+    _CACHE[key] = prep

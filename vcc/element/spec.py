@@ -10,10 +10,11 @@ import numpy as np
 
 from vcc.analysis.shape import ROTATION_PRESETS, RollingFrictionLaw, rotation_preset
 
-__all__ = ["TriaxialSpec", "SERIES", "GRADINGS"]
+__all__ = ["TriaxialSpec", "SERIES", "GRADINGS", "BOUNDARIES"]
 
 SERIES = ("free", "single_low", "single_high", "variable_low", "variable_high", "fixed")
 GRADINGS = ("ticino_ts4",)
+BOUNDARIES = ("walls", "periodic")
 
 
 def _fail(field_name, value, allowed):
@@ -39,6 +40,8 @@ class TriaxialSpec:
     gsd_scale: float = 1.0             # the named grading's sizes times this [-]
     density: float = 2500.0            # grain density [kg/m^3]
     shape: str = "prism"               # sample shape: 'prism' (box of six plane walls)
+    boundary: str = "walls"            # 'walls' (six rigid servo walls, the seeds' box) or 'periodic' (a
+                                       # stress-controlled periodic cell, no walls: vcc.element.periodic)
     aspect_ratio: float = 1.0          # initial height / width of the box [-]
     prep_friction: float = 0.05        # sliding friction while the sample is made and compressed [-]
     confining_stress: float = 100e3    # p0 = sigma3 [Pa]
@@ -84,6 +87,9 @@ class TriaxialSpec:
             _fail("gsd", self.gsd, f"None (uniform d_min-d_max) or one of {GRADINGS}")
         if self.shape != "prism":
             _fail("shape", self.shape, "'prism' (a box of six servo walls; the cylinder is not implemented)")
+        if self.boundary not in BOUNDARIES:
+            _fail("boundary", self.boundary, f"one of {list(BOUNDARIES)} ('walls': six rigid servo walls, the seeds' "
+                  "box; 'periodic': a stress-controlled periodic cell without walls)")
         if not 0.25 <= self.aspect_ratio <= 4.0:
             _fail("aspect_ratio", self.aspect_ratio, "height / width in [0.25, 4]")
         for name in ("prep_friction", "friction", "wall_friction"):
@@ -149,7 +155,7 @@ class TriaxialSpec:
         return tuple(getattr(self, f) for f in _PREP_FIELDS)
 
 
-_PREP_FIELDS = ("n_particles", "d_min", "d_max", "gsd", "gsd_scale", "density", "shape", "aspect_ratio",
+_PREP_FIELDS = ("n_particles", "d_min", "d_max", "gsd", "gsd_scale", "density", "shape", "boundary", "aspect_ratio",
                 "prep_friction", "confining_stress", "wall_friction", "E_mod", "k_ratio", "local_damping", "seed",
                 "density_scale", "dt_safety", "servo_gain", "stress_tolerance", "unbalanced_limit",
                 "max_prep_steps")

@@ -11,6 +11,7 @@ import numpy as np
 
 from domain import Box, SerialDomain
 
+from vcc.engine.cell import cell_ghosts, cell_lengths_after, image_index, kick_cell, remap_velocity, wrap_cell
 from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance, ViscousDamping
 from vcc.engine.errors import SimulationError
 from vcc.engine.failure import write_state
@@ -156,6 +157,12 @@ class Simulation:
         self._wall_table0 = None
         self.phase_seconds = dict.fromkeys(PHASES, 0.0)
         self._force_failure = []
+        # the deforming periodic cell (vcc.engine.cell), off until set_strain_rate: its diagonal velocity
+        # gradient [1/s], centre [m], the lengths [m] at the last neighbour build, the ghosts' lattice indices
+        self.cell_rate = None
+        self._cell_centre = None
+        self._cell_build_length = None
+        self._cell_image = np.zeros((0, 3), np.int64)
         if self.domain.size > 1:
             self._warm_compile_rank0_first()
         self.domain.setup(s, self.interaction_range)
@@ -274,6 +281,55 @@ class Simulation:
         self._compute_forces(dt=0.0)
         self._check_force_failure()
 
+    # ------------------------------------------------------------------ deforming periodic cell
+    def set_strain_rate(self, rate) -> None:
+        """Deform the periodic box homogeneously at the diagonal velocity gradient ``rate`` = (D_x, D_y, D_z) [1/s]
+        (tension positive: dL/dt = D L), from the next step on, about the box's centre (vcc.engine.cell: grains
+        keep lab-frame velocities; images move with the cell; a change of rate is applied to every grain's
+        velocity at once, v += (D' - D)(x - c)). A non-zero rate needs a periodic axis. Collective: every rank
+        passes the same values; call between steps. Once called the box is the cell's (``sim.box`` follows it)
+        until the end of the run; a rate of zero holds it still."""
+        rate = np.asarray(rate, float)
+        if rate.shape != (3,) or not np.all(np.isfinite(rate)):
+            raise ValueError(f"strain rate = {rate!r} is not allowed: three finite numbers (D_x, D_y, D_z) [1/s]")
+        if self.box is None:
+            raise ValueError("set_strain_rate needs a periodic box (Simulation(box=Box(..., periodic=...))): "
+                             "this simulation has none")
+        bad = [("xyz"[d], float(rate[d])) for d in range(3) if rate[d] != 0.0 and not self.box.periodic[d]]
+        if bad:
+            raise ValueError(f"strain rate along {bad} is not allowed: the box is not periodic on that axis "
+                             f"(periodic = {tuple(self.box.periodic)}); walls confine it")
+        if self.walls:
+            raise ValueError("set_strain_rate is not allowed with walls: a deforming periodic cell has none "
+                             f"({[w.name for w in self.walls]})")
+        s = self.state
+        if self.cell_rate is None:       # the cell takes over the box: its ghosts' lattice indices
+            lo, hi = np.asarray(self.box.lo, float), np.asarray(self.box.hi, float)
+            self._cell_centre = 0.5 * (lo + hi)
+            self.cell_rate = np.zeros(3)
+            self._cell_build_length = self.box.length
+            self._cell_image = np.zeros((s.n_ghost, 3), np.int64)
+            image_index(s.n_local, s.n_ghost, s.shift, self._cell_build_length, self._cell_image)
+        remap_velocity(s.n_local, s.x, s.v, rate - self.cell_rate, self._cell_centre)
+        self.cell_rate = rate.copy()
+
+    def _advance_cell(self) -> float:
+        """One step of the cell's lengths; returns how far [m] an image's shift has moved since the last build."""
+        length = cell_lengths_after(self.box.length, self.cell_rate, self.dt)
+        c = self._cell_centre
+        box = Box(tuple(c - 0.5 * length), tuple(c + 0.5 * length), tuple(self.box.periodic))
+        box.check_interaction_range(self.interaction_range)
+        self.box = box
+        self.domain.set_box(box)
+        return float(np.sqrt(np.sum((box.length - self._cell_build_length) ** 2)))
+
+    @property
+    def cell_volume(self) -> float:
+        """Volume of the box [m^3] (the deforming cell's current one)."""
+        if self.box is None:
+            raise ValueError("cell_volume: this simulation has no box")
+        return float(np.prod(self.box.length))
+
     def set_friction(self, mu: float) -> None:
         """Change the particle-particle sliding friction [-] (e.g. reduced while a specimen is made)."""
         self.contact = self.contact.with_friction(mu)
@@ -294,8 +350,17 @@ class Simulation:
                 and (first or self.rebuilds % self.settings.sort_every == 0):
             s.permute_local(spatial_order(s.x, s.n_local, 2.0 * self.r_min + self.skin))
         t1 = time.perf_counter()
+        if self.cell_rate is not None and wrap_positions:
+            # a grain re-entering through the opposite face takes the image's velocity (vcc.engine.cell)
+            wrap_cell(s.n_local, s.x, s.v, np.asarray(self.box.lo, float), np.asarray(self.box.hi, float),
+                      np.asarray(self.box.periodic, np.bool_), self.cell_rate)
         history = self.domain.rebuild_halo(s, self.r_max, self.skin, history,
                                            work=None if first else self._work, wrap_positions=wrap_positions)
+        if self.cell_rate is not None:
+            self._cell_build_length = self.box.length
+            self._cell_image = np.zeros((s.n_ghost, 3), np.int64)
+            image_index(s.n_local, s.n_ghost, s.shift, self._cell_build_length, self._cell_image)
+            cell_ghosts(s.n_local, s.n_ghost, self._cell_image, self._cell_build_length, self.cell_rate, s.shift, s.v)
         old_keys, old_ht, old_hr = history
         ghost_owner = self.domain.ghost_owner
         t2 = time.perf_counter()
@@ -458,9 +523,14 @@ class Simulation:
         g = self.gravity
         a = self.settings.local_damping
         fixed = self.rotation == ROT_FIXED
+        cell = self.cell_rate is not None
         t0 = time.perf_counter()
-        kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
-             g[0], g[1], g[2], fixed)
+        if cell:
+            kick_cell(n, s.x, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
+                      g[0], g[1], g[2], fixed, self.cell_rate, self._cell_centre)
+        else:
+            kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
+                 g[0], g[1], g[2], fixed)
         disp2, bad = drift(n, s.x, s.v, s.x0, self.dt, self.v_limit, s.w, s.rotation)
         self.phase_seconds["integrate"] += time.perf_counter() - t0
         self.step_count += 1
@@ -477,8 +547,20 @@ class Simulation:
             if wall.controller is not None:
                 wall.normal_speed = float(wall.controller(wall, wall.reading, self.dt))
             wall.advance(self.dt)
-        if disp2 > (0.5 * self.skin) ** 2:
+        due = disp2 > (0.5 * self.skin) ** 2
+        if cell:
+            # an image moves by its owner's displacement plus the change of its shift: rebuild when the two
+            # together may exceed skin / 2
+            grown = self._advance_cell()
+            due = math.sqrt(disp2) + grown > 0.5 * self.skin
+        if due:
             self._rebuild()
+            self._compute_forces()
+        elif cell:
+            t1 = time.perf_counter()
+            self.domain.refresh_halo(s)
+            cell_ghosts(s.n_local, s.n_ghost, self._cell_image, self.box.length, self.cell_rate, s.shift, s.v)
+            self.phase_seconds["halo"] += time.perf_counter() - t1
             self._compute_forces()
         else:
             # overlap: ghost messages travel while the pairs among owned particles are evaluated
@@ -488,8 +570,12 @@ class Simulation:
             self._compute_forces(overlap_halo=True)
         t2 = time.perf_counter()
         n = s.n_local   # migration may have changed it
-        kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
-             g[0], g[1], g[2], fixed)
+        if cell:
+            kick_cell(n, s.x, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
+                      g[0], g[1], g[2], fixed, self.cell_rate, self._cell_centre)
+        else:
+            kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
+                 g[0], g[1], g[2], fixed)
         self.phase_seconds["integrate"] += time.perf_counter() - t2
 
     def run(self, steps: int, callback=None, every: int = 0) -> None:
