@@ -181,6 +181,8 @@ def prepare_periodic(spec: TriaxialSpec, domain=None, progress=None) -> Prepared
                                                    spec.density * spec.density_scale)
     skin = 0.2 * r_min
     box = Box(tuple(lo), tuple(hi), (True, True, True))
+    if domain is not None:
+        domain.set_box(box)      # the domain images and wraps with the cell's box
     sim = Simulation(Particles(x=x, radius=radii * shrink, density=spec.density), model,
                      _settings(spec, dt, skin, "free"), box=box, domain=domain, verbose=False, failure_path=None)
     total, grown, stalled = 1.0 / shrink, 1.0, 0
@@ -243,11 +245,14 @@ def build_periodic(spec: TriaxialSpec, prep: Prepared, mu_r, psi, domain=None):
     """The shearing stage's simulation in the cell (as vcc.element.run.build_simulation, no walls)."""
     mode = spec.rotation_mode
     contact = _contact(spec, spec.friction, rolling=(mode == "resisted"))
+    box = Box(tuple(prep.lo), tuple(prep.hi), (True, True, True))
+    if domain is not None:
+        domain.set_box(box)
     parts = Particles(x=prep.x, radius=prep.radius, density=spec.density, v=prep.v,
                       w=np.zeros_like(prep.w) if mode == "fixed" else prep.w, mu_r=mu_r,
                       psi=1.0 if psi is None else psi, gid=prep.gid)
     sim = Simulation(parts, contact, _settings(spec, prep.dt, prep.skin, mode),
-                     box=Box(tuple(prep.lo), tuple(prep.hi), (True, True, True)), domain=domain, verbose=False,
+                     box=box, domain=domain, verbose=False,
                      failure_path=None)
     s = sim.state
     mine = np.isin(prep.keys >> 32, s.gid[: s.n_local]) | np.isin(prep.keys & 0xFFFFFFFF, s.gid[: s.n_local])

@@ -9,8 +9,10 @@ positive: a length grows when its rate is > 0). What makes the deformation homog
 * **images move with the cell**: a periodic image displaced by the lattice vector s = (k_x L_x, k_y L_y, k_z L_z)
   (k in {-1, 0, 1}) has velocity v + D s, the mean field's velocity difference over s, and its shift follows
   the lengths every step (k fixed between neighbour builds). A contact across a face then sees the true
-  relative velocity, affine part included, through the engine's own contact kernel (nothing in the force
-  kernels changes);
+  relative velocity, affine part included, through the engine's own contact law; the pair kernel adds
+  (D s_j - D s_i) apart from v_j - v_i, as it adds the shifts apart from x_j - x_i, so that a pair split over
+  two ranks gets the same bits on both (adding D s into the ghost's velocity would round differently on the
+  rank that holds the other grain as the image);
 * **a grain that leaves a face re-enters the opposite one with its velocity shifted** by -D (the length it was
   moved by): v <- v - D s when x <- x - s (LAMMPS ``remap v``), so its fluctuation v - D (x - c) is the same
   on both sides;
@@ -102,19 +104,14 @@ def image_index(n_local, n_ghost, shift, length, image):
 
 
 @njit(cache=True, error_model="numpy")
-def cell_ghosts(n_local, n_ghost, image, length, rate, shift, v):
-    """Ghost g after its owner's x, v were copied in: shift = k L for the current lengths [m], and v += rate shift
-    (the velocity of the image in the homogeneous field) [m/s]."""
+def cell_ghosts(n_local, n_ghost, image, length, shift):
+    """Ghost g's shift = k L for the current lengths [m] (its velocity offset rate x shift is added by the pair
+    kernel, vcc.engine.forces.pair_forces, apart from v_j - v_i: bitwise the same on every rank)."""
     for g in range(n_ghost):
         t = n_local + g
         for d in range(3):
             k = image[g, d]
-            if k == 0:
-                shift[t, d] = 0.0
-            else:
-                s = k * length[d]
-                shift[t, d] = s
-                v[t, d] += rate[d] * s
+            shift[t, d] = 0.0 if k == 0 else k * length[d]
 
 
 @njit(cache=True, error_model="numpy")

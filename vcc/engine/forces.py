@@ -135,7 +135,7 @@ def _pair_chunk(nc, g, o, fo, p, dt):
 
 @njit(cache=True, error_model="numpy")
 def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow, p, ht, hr, dt, f_int, t_int,
-                inv_q, inv_qt, shifted):
+                inv_q, inv_qt, shifted, rate):
     """Evaluate every candidate pair (ordered gid[pair_p] < gid[pair_q], the canonical orientation that makes
     a pair's force bitwise the same on every rank holding it) in the range [k0, k1) of the list; return
     (touching pairs, bad).
@@ -145,7 +145,9 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
     owned particle t [1/N] and inv_qt[t] = inv_q[t] / radius[t] its inverse torque quantum [1/(N m)]. shifted:
     whether the range holds ghosts (False for the pairs among owned particles, whose shift is zero, so
     (x_j - x_i) + 0 is skipped; bitwise the same). bad is -1, or the row of a particle with a contact force
-    beyond the fixed-point range (a runaway).
+    beyond the fixed-point range (a runaway). rate: the diagonal velocity gradient of a deforming periodic cell
+    [1/s] (zeros otherwise; vcc.engine.cell): an image moves at its owner's velocity plus rate x shift, added as
+    (rate shift_j - rate shift_i) apart from v_j - v_i, like the shift, so that it is bitwise the same on every rank.
     """
     # The pair geometry is written out rather than in a shared inline helper (vcc.analysis.fields repeats it, and
     # tests/analysis/test_fields.py checks the two agree): factored into a tuple-returning njit(inline="always")
@@ -172,6 +174,9 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
     tj_a = np.empty(_CH, np.int64)
     n_contacts = 0
     bad = -1
+    r0 = rate[0]
+    r1 = rate[1]
+    r2 = rate[2]
     for c0 in range(k0, k1, _CH):
         c1 = min(c0 + _CH, k1)
         # 1. test and gather (a pair that does not touch is overwritten by the next)
@@ -198,9 +203,16 @@ def pair_forces(pair_p, pair_q, k0, k1, x, shift, v, w, radius, mass, mu_r, trow
             g[_DZ * _CS + c] = dz
             g[_RI * _CS + c] = ri
             g[_RJ * _CS + c] = rj
-            g[_VX * _CS + c] = v[j, 0] - v[i, 0]
-            g[_VY * _CS + c] = v[j, 1] - v[i, 1]
-            g[_VZ * _CS + c] = v[j, 2] - v[i, 2]
+            dvx = v[j, 0] - v[i, 0]
+            dvy = v[j, 1] - v[i, 1]
+            dvz = v[j, 2] - v[i, 2]
+            if shifted:
+                dvx += r0 * shift[j, 0] - r0 * shift[i, 0]
+                dvy += r1 * shift[j, 1] - r1 * shift[i, 1]
+                dvz += r2 * shift[j, 2] - r2 * shift[i, 2]
+            g[_VX * _CS + c] = dvx
+            g[_VY * _CS + c] = dvy
+            g[_VZ * _CS + c] = dvz
             g[_WIX * _CS + c] = w[i, 0]
             g[_WIY * _CS + c] = w[i, 1]
             g[_WIZ * _CS + c] = w[i, 2]

@@ -26,6 +26,7 @@ from vcc.engine.walls import CylinderWall, PlaneWall, Wall, WallReading
 
 # the rotation modes, the one table (vcc.analysis.shape and the chamber job check names against it)
 ROTATION_MODES = {"free": ROT_FREE, "fixed": ROT_FIXED, "resisted": ROT_RESISTED}
+_NO_RATE = np.zeros(3)     # the velocity gradient of a box that does not deform [1/s]
 PHASES = ("integrate", "halo", "neighbor", "pairs", "walls")
 
 
@@ -360,7 +361,7 @@ class Simulation:
             self._cell_build_length = self.box.length
             self._cell_image = np.zeros((s.n_ghost, 3), np.int64)
             image_index(s.n_local, s.n_ghost, s.shift, self._cell_build_length, self._cell_image)
-            cell_ghosts(s.n_local, s.n_ghost, self._cell_image, self._cell_build_length, self.cell_rate, s.shift, s.v)
+            cell_ghosts(s.n_local, s.n_ghost, self._cell_image, self._cell_build_length, s.shift)
         old_keys, old_ht, old_hr = history
         ghost_owner = self.domain.ghost_owner
         t2 = time.perf_counter()
@@ -458,13 +459,14 @@ class Simulation:
                 self.ht, self.hr, dt, s.f_int, s.t_int, self.inv_q, self.inv_qt)
         # the pairs among owned particles come first (zero shifts): evaluated while the halo is in flight
         split = self.n_owned_pairs
-        nc, bad = pair_forces(self.pair_p, self.pair_q, 0, split, *args, False)
+        rate = self.cell_rate if self.cell_rate is not None else _NO_RATE
+        nc, bad = pair_forces(self.pair_p, self.pair_q, 0, split, *args, False, rate)
         if overlap_halo:
             th = time.perf_counter()
             self.domain.finish_refresh(s)
             self.phase_seconds["halo"] += time.perf_counter() - th
             t0 += time.perf_counter() - th
-        nc2, bad2 = pair_forces(self.pair_p, self.pair_q, split, self.n_pairs, *args, True)
+        nc2, bad2 = pair_forces(self.pair_p, self.pair_q, split, self.n_pairs, *args, True, rate)
         self.n_contacts = nc + nc2
         bad = bad if bad >= 0 else bad2
         t1 = time.perf_counter()
@@ -559,7 +561,7 @@ class Simulation:
         elif cell:
             t1 = time.perf_counter()
             self.domain.refresh_halo(s)
-            cell_ghosts(s.n_local, s.n_ghost, self._cell_image, self.box.length, self.cell_rate, s.shift, s.v)
+            cell_ghosts(s.n_local, s.n_ghost, self._cell_image, self.box.length, s.shift)
             self.phase_seconds["halo"] += time.perf_counter() - t1
             self._compute_forces()
         else:
