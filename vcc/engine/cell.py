@@ -24,7 +24,11 @@ Why this form rather than the position form (LAMMPS ``remap x``: grains carry th
 moved affinely with the box): the engine's contact kernels take v_j - v_i as the relative velocity, and only
 with lab-frame velocities does that include the affine part D (x_j - x_i), which loads the tangential springs
 and dashpots as the deformation demands; the position form would need D d added inside every contact law.
-Newton's law itself is unchanged (no SLLOD term): the grains are driven by the images, as by real neighbours.
+The equation of motion is SLLOD's in the lab frame, x'' = F/m + D^2 (x - c) (Evans & Morriss): the flow's own
+acceleration, so that under a constant D a grain moving with the mean field stays on it (x - c grows as
+exp(D t), as the lengths do) and a contact inside the cell loads exactly as the same contact across a face;
+without it the grains would move at constant velocity while the faces accelerate, and contacts across a face
+would load by L (D t)^2 / 2 more (tests/element/test_periodic.py measured 4 % on a 30-step test).
 
 PFC local damping acts on the **fluctuation** v - D (x - c) in a cell (as YADE damps in a periodic cell): damping
 the lab-frame velocity would resist the homogeneous flow itself, a spurious viscous stress proportional to the
@@ -51,15 +55,19 @@ def _damped(f, vel, alpha):
 @njit(cache=True, error_model="numpy")
 def kick_cell(n, x, v, w, f_int, t_int, inv_q, radius, mass, inertia, half_dt, alpha, gx, gy, gz, rotation_fixed,
               rate, centre):
-    """vcc.engine.integrate.kick in a deforming cell: the same half-step update, with local damping signed by
-    the fluctuation velocity v - rate (x - centre) [m/s] (module doc)."""
+    """vcc.engine.integrate.kick in a deforming cell: the same half-step update plus the flow's acceleration
+    rate^2 (x - centre), with local damping signed by the fluctuation velocity v - rate (x - centre) [m/s]
+    (module doc)."""
     for i in range(n):
         m = mass[i]
         qf = 1.0 / inv_q[i]
         for d in range(3):
             f = f_int[i, d] * qf + m * (gx if d == 0 else (gy if d == 1 else gz))
-            vf = v[i, d] - rate[d] * (x[i, d] - centre[d])
-            v[i, d] += half_dt * _damped(f, vf, alpha) / m
+            xc = x[i, d] - centre[d]
+            vf = v[i, d] - rate[d] * xc
+            # SLLOD in the lab frame: the homogeneous flow's own acceleration D^2 (x - c) keeps a grain that
+            # moves with the mean field on it (x - c = (x0 - c) exp(D t), as the cell's lengths)
+            v[i, d] += half_dt * (_damped(f, vf, alpha) / m + rate[d] * rate[d] * xc)
     if rotation_fixed:
         for i in range(n):
             for d in range(3):
@@ -124,9 +132,10 @@ def remap_velocity(n, x, v, drate, centre):
 
 
 def cell_lengths_after(length: np.ndarray, rate: np.ndarray, dt: float) -> np.ndarray:
-    """The lengths [m] one step later: L (1 + rate dt), the linear update that keeps a grain at rest in the mean
-    field at the same place relative to the box (x - c grows by rate (x - c) dt)."""
-    return length * (1.0 + rate * dt)
+    """The lengths [m] one step later: L (1 + D dt + (D dt)^2 / 2), what velocity Verlet gives a grain carried by
+    the mean field with the flow's acceleration D^2 (x - c) (so it keeps its place relative to the box)."""
+    h = rate * dt
+    return length * (1.0 + h + 0.5 * h * h)
 
 
 def kinetic_moments(mass, x, v, rate, centre) -> np.ndarray:
