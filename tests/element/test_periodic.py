@@ -125,6 +125,10 @@ def test_a_contact_across_a_face_evolves_as_the_same_contact_inside_the_cell():
     assert -2.0 < f[0, 0] < -0.7
     assert f[0] == pytest.approx(f[3], rel=2e-3, abs=1e-9)   # grain 0 ~ grain 3 (measured 5e-4 apart: the first step)
     assert f[1] == pytest.approx(f[2], rel=2e-3, abs=1e-9)
+    # the stress moments' re-evaluation sees the same dashpots (the image offset added there too; a half kick of
+    # velocity apart, 1e-6 of the dashpot here)
+    cs = contact_sums(sim)
+    assert np.allclose(cs.force[order], f, rtol=1e-4, atol=1e-9)
 
 
 def test_stress_control_holds_sigma3_within_one_percent_while_shearing():
@@ -153,6 +157,20 @@ def test_one_rank_equals_two_ranks_bit_for_bit():
         assert out[1][key] == out[2][key], key
     sig = np.array(out[1]["sigma"]).reshape(3, 3)
     assert sig[0, 0] == pytest.approx(1e5, rel=0.1) and sig[1, 1] == pytest.approx(1e5, rel=0.1)
+
+
+@pytest.mark.slow
+def test_the_whole_periodic_triaxial_test_is_the_same_on_one_and_two_ranks():
+    """Preparation (radius expansion, isotropic servo), hold and shearing with records and unwrapped positions."""
+    script = REPO / "tests" / "helpers" / "periodic_cell.py"
+    out = {}
+    for ranks in (1, 2):
+        res = subprocess.run(mpi_cmd(ranks, sys.executable, script, "triaxial", 120), capture_output=True, text=True,
+                             timeout=600, cwd=REPO)
+        assert res.returncode == 0, res.stderr[-3000:]
+        out[ranks] = json.loads([ln for ln in res.stdout.splitlines() if ln.startswith("{")][-1])
+    assert out[1]["digest"] == out[2]["digest"] and out[1]["q_over_p"] == out[2]["q_over_p"]
+    assert out[1]["q_over_p"][-1] > 0.3
 
 
 def test_bad_input_is_refused():

@@ -2,7 +2,8 @@
 a jittered lattice of 216 overlapping grains (friction 0.5, free rotation, local damping 0.7) squeezed along z at
 a fixed rate while x and y are servoed to 100 kPa, fast enough that grains cross the faces and the neighbour
 list is rebuilt. Prints one JSON line on rank 0: the stress, the lengths and a digest of the grains by global id
-(tests/element/test_periodic.py compares 1 and 2 ranks bit for bit)."""
+(tests/element/test_periodic.py compares 1 and 2 ranks bit for bit). ``periodic_cell.py triaxial N``: the whole
+periodic-cell triaxial test of N grains instead (its records' digest)."""
 import hashlib
 import json
 import sys
@@ -45,5 +46,26 @@ def main(steps: int):
               flush=True)
 
 
+def triaxial(n_particles: int):
+    """The whole periodic-cell triaxial test (preparation, hold, shearing) of a small sample: its records' digest."""
+    from vcc.element.spec import TriaxialSpec
+    from vcc.element.triaxial import run_triaxial
+
+    spec = TriaxialSpec(n_particles=n_particles, inertial_number=1e-3, axial_strain_max=0.005, n_records=5,
+                        hold_steps=200, boundary="periodic")
+    dom = make_domain()
+    r = run_triaxial(spec, domain=dom)
+    h = hashlib.sha256()
+    for name in ("axial_strain", "volumetric_strain", "sigma1", "sigma3", "rotation_mean"):
+        h.update(np.ascontiguousarray(getattr(r, name)).tobytes())
+    h.update(np.ascontiguousarray(r.x_end).tobytes())
+    if dom.rank == 0:
+        print(json.dumps({"digest": h.hexdigest()[:16], "q_over_p": r.stress_ratio.tolist(),
+                          "prep_steps": r.prep_steps, "ranks": dom.size}), flush=True)
+
+
 if __name__ == "__main__":
-    run_guarded(main, int(sys.argv[1]))
+    if sys.argv[1] == "triaxial":
+        run_guarded(triaxial, int(sys.argv[2]))
+    else:
+        run_guarded(main, int(sys.argv[1]))

@@ -48,13 +48,15 @@ from vcc.units import FIELD_UNITS as UNITS  # noqa: E402,F401 (the fields' units
 # ====================================================================================================
 @njit(cache=True, error_model="numpy")
 def pair_moments(pair_p, pair_q, n_pairs, x, shift, v, w, radius, mass, mu_r, n_local, ghost_owner, p, ht, hr,
-                 inv_q, s_int, f_int, contacts):
+                 inv_q, s_int, f_int, contacts, rate):
     """Stress moments of the particle pairs into s_int (n_local, 9) [torque quanta], their contact forces into
     f_int (n_local, 3) [force quanta] and the contact count into contacts (n_local); returns -1 or the row of
     a particle whose contact force is beyond the fixed-point range.
 
     The same pair loop as forces.pair_forces (canonical orientation gid[i] < gid[j]; a pair with a ghost of
     another rank deposits on the owned side only), with dt = 0: the history ht/hr is read, never written.
+    rate: a deforming periodic cell's velocity gradient [1/s] (zeros otherwise): an image's velocity offset, added
+    as in pair_forces (what a dashpot sees).
     """
     bad = -1
     for k in range(n_pairs):
@@ -78,9 +80,12 @@ def pair_moments(pair_p, pair_q, n_pairs, x, shift, v, w, radius, mass, mu_r, n_
         sx = ri * w[i, 0] + rj * w[j, 0]
         sy = ri * w[i, 1] + rj * w[j, 1]
         sz = ri * w[i, 2] + rj * w[j, 2]
-        vx = v[j, 0] - v[i, 0] - (sy * nz - sz * ny)
-        vy = v[j, 1] - v[i, 1] - (sz * nx - sx * nz)
-        vz = v[j, 2] - v[i, 2] - (sx * ny - sy * nx)
+        dvx = (v[j, 0] - v[i, 0]) + (rate[0] * shift[j, 0] - rate[0] * shift[i, 0])
+        dvy = (v[j, 1] - v[i, 1]) + (rate[1] * shift[j, 1] - rate[1] * shift[i, 1])
+        dvz = (v[j, 2] - v[i, 2]) + (rate[2] * shift[j, 2] - rate[2] * shift[i, 2])
+        vx = dvx - (sy * nz - sz * ny)
+        vy = dvy - (sz * nx - sx * nz)
+        vz = dvz - (sx * ny - sy * nx)
         m_eff = mass[i] * mass[j] / (mass[i] + mass[j])
         mur = min(mu_r[i], mu_r[j])
         fx, fy, fz, mx, my, mz, fn, kn, ex, ey, ez, hx, hy, hz = contact_force(
@@ -184,7 +189,8 @@ def _sums(sim):
     c_pair = np.zeros(n, np.int64)
     c_wall = np.zeros(n, np.int64)
     bad = pair_moments(sim.pair_p, sim.pair_q, sim.n_pairs, s.x, s.shift, s.v, s.w, s.radius, s.mass, s.mu_r,
-                       n, sim.domain.ghost_owner, sim.params, sim.ht, sim.hr, sim.inv_q, s_int, f_int, c_pair)
+                       n, sim.domain.ghost_owner, sim.params, sim.ht, sim.hr, sim.inv_q, s_int, f_int, c_pair,
+                       sim.cell_rate if sim.cell_rate is not None else np.zeros(3))
     if sim.walls:
         table = np.array([wall.pack() for wall in sim.walls])
         wbad = wall_moments(n, s.x, s.v, s.w, s.radius, s.mass, s.mu_r, table, sim.wall_params, s.wall_ht,

@@ -14,8 +14,8 @@ from vcc.element.triaxial import load_job, plot_series, run_series, run_triaxial
 
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog="vcc triaxial", description="Drained triaxial compression of a DEM element "
-                                 "(six servo walls) with grain rotations and the shear band; writes CSV, HDF5 and "
-                                 "PNG per case.")
+                                 "(six servo walls, or a periodic cell: [sample] boundary) with grain rotations and "
+                                 "the shear band; writes CSV, HDF5 and PNG per case.")
     ap.add_argument("job", metavar="JOB", help="triaxial job file (TOML), e.g. jobs/triaxial_ticino.toml")
     g = ap.add_mutually_exclusive_group()
     g.add_argument("--preset", choices=list(ROTATION_PRESETS), help="rotation preset (default: the job's)")

@@ -21,8 +21,8 @@ RECORD_COLUMNS = (
     # name, unit, description
     ("axial_strain", "-", "eps_a = (H0 - H)/H0, compression positive"),
     ("volumetric_strain", "-", "eps_v = (V0 - V)/V0, compression positive (dilation < 0)"),
-    ("sigma1", "Pa", "axial stress: mean of the plates' normal force / area"),
-    ("sigma3", "Pa", "lateral stress: mean over the four lateral walls"),
+    ("sigma1", "Pa", "axial stress: mean of the plates' normal force / area (periodic cell: sigma_zz of the contacts)"),
+    ("sigma3", "Pa", "lateral stress: mean over the four lateral walls (periodic cell: (sigma_xx + sigma_yy)/2)"),
     ("q", "Pa", "deviator stress sigma1 - sigma3"),
     ("p", "Pa", "mean stress (sigma1 + 2 sigma3)/3"),
     ("stress_ratio", "-", "q/p"),
