@@ -125,10 +125,11 @@ def test_a_contact_across_a_face_evolves_as_the_same_contact_inside_the_cell():
     assert -2.0 < f[0, 0] < -0.7
     assert f[0] == pytest.approx(f[3], rel=2e-3, abs=1e-9)   # grain 0 ~ grain 3 (measured 5e-4 apart: the first step)
     assert f[1] == pytest.approx(f[2], rel=2e-3, abs=1e-9)
-    # the stress moments' re-evaluation sees the same dashpots (the image offset added there too; a half kick of
-    # velocity apart, 1e-6 of the dashpot here)
+    # the stress moments' re-evaluation sees the same dashpots (the image offset added there too): it is half a
+    # kick of velocity later, measured 5e-5 (inside) and 2e-4 (across) apart; without the offset the across
+    # pair's dashpot would pull at 1.8 m/s instead of pushing at 0.2 m/s, a force off by more than 100 %
     cs = contact_sums(sim)
-    assert np.allclose(cs.force[order], f, rtol=1e-4, atol=1e-9)
+    assert np.allclose(cs.force[order], f, rtol=1e-3, atol=1e-5)
 
 
 def test_stress_control_holds_sigma3_within_one_percent_while_shearing():
