@@ -31,6 +31,7 @@ from vcc.engine.contact import ContactModel, LinearSpring, ViscousDamping
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.walls import PlaneWall
+from vcc.io.checkpoint import write_checkpoint
 
 R = 0.5e-3
 A = 2.0 * R
@@ -183,6 +184,9 @@ def test_bad_input_is_refused():
     sim = _lattice_sim()
     with pytest.raises(ValueError, match="three finite numbers"):
         sim.set_strain_rate((1.0, np.nan, 0.0))
+    sim.set_strain_rate((-1.0, 0.0, 0.0))
+    with pytest.raises(ValueError, match="cannot be checkpointed yet"):
+        write_checkpoint(sim, "never_written.h5")
     g = np.array([[1e-3, 1e-3, 1e-3]])
     m = ContactModel(LinearSpring(kn=1e5, ks=5e4), friction=0.0)
     part = Simulation(Particles(x=g, radius=np.array([R]), density=2500.0), m, RunSettings(dt=2e-6),

@@ -186,7 +186,12 @@ def write_checkpoint(sim, path: str, stage: dict | None = None) -> str:
 
     Written to ``path + '.tmp'``, flushed, marked complete, fsynced, then renamed over ``path``: a write
     killed half way never leaves a half file under the real name. A failure on rank 0 raises on every rank.
+    A deforming periodic cell (Simulation.set_strain_rate) is refused: its rate, centre and image indices are
+    not in the format yet, and a restart would go on with a still box.
     """
+    if getattr(sim, "cell_rate", None) is not None:
+        raise ValueError(f"write_checkpoint({path!r}): a deforming periodic cell (rate {list(sim.cell_rate)} 1/s) "
+                         "cannot be checkpointed yet: the format does not record the cell's rate and centre")
     path = os.fspath(path)
     parts = _gather(sim.domain, _local_part(sim))
     error = None
