@@ -710,3 +710,16 @@ def test_rolling_resistance_from_shape_is_an_extension_of_a_free_rotation_baseli
                 "rolling_resistance", 0.3)
     assert j2.shape.sphericity == "ticino" and j2.shape.mu_r is None
     assert cm.get(j2, "rolling_resistance") == pytest.approx(0.3, rel=1e-9)
+
+
+def test_an_observable_the_fitted_run_does_not_produce_is_reported_not_hidden():
+    """A run without a shear band has no band rotation: it cannot be compared (weight 0), and the misfit left
+    says so rather than leaving it out silently."""
+    from vcc.diagnose.diagnosis import _remaining, _remaining_words
+    model, meas = _stand_in_measured()
+    base = model.simulate(model.params_for(meas))
+    comp = dg.build_comparison(meas, model, base, [], TRUST)
+    nob = dg.Observed(x=base.x, curves=base.curves, scalars={})
+    rem = _remaining(comp, nob)
+    assert rem["mean_rotation_band"]["missing"] and rem["stress_ratio"]["percent"] > 0
+    assert "mean_rotation_band not produced by the fitted run" in _remaining_words({"remaining": rem})

@@ -482,7 +482,8 @@ def _remaining(comp: Comparison, obs: Observed) -> dict:
     mis = comp.channel_misfits(obs)
     for ch, v in zip(comp.channels, comp.values(obs)):
         ok = np.isfinite(v)
-        if not ok.any():
+        if not ok.any():     # e.g. no shear band found in the run: it cannot be compared, and the report says so
+            out[ch.name] = {"percent": math.nan, "noise_units": math.nan, "missing": True}
             continue
         den = float(np.sqrt(np.mean(ch.measured[ok] ** 2)))
         rel = float(np.sqrt(np.mean((v[ok] - ch.measured[ok]) ** 2))) / den if den > 0 else math.inf
@@ -491,7 +492,8 @@ def _remaining(comp: Comparison, obs: Observed) -> dict:
 
 
 def _remaining_words(adq: dict) -> str:
-    return ", ".join(f"{k} {v['percent']:.2g} % RMS off ({v['noise_units']:.2f} x noise)"
+    return ", ".join(f"{k} not produced by the fitted run (not compared)" if v.get("missing") else
+                     f"{k} {v['percent']:.2g} % RMS off ({v['noise_units']:.2f} x noise)"
                      for k, v in adq["remaining"].items())
 
 

@@ -164,8 +164,9 @@ def _adequacy_md(diag: Diagnosis) -> list[str]:
           "| check | misfit [x noise] | nu1 | nu2 | p |", "|---|---|---|---|---|"]
     for c in a["checks"]:
         md.append(f"| {c['what']} | {c['misfit']:.2f} | {c['nu1']:.1f} | {c['nu2']:.1f} | {c['p']:.2g} |")
-    md += ["", "Left after the fit: " + ", ".join(f"{k} {v['percent']:.2g} % RMS ({v['noise_units']:.2f} x noise)"
-                                                for k, v in a["remaining"].items()) + ".", ""]
+    md += ["", "Left after the fit: " + ", ".join(
+        f"{k} not produced by the fitted run" if v.get("missing") else
+        f"{k} {v['percent']:.2g} % RMS ({v['noise_units']:.2f} x noise)" for k, v in a["remaining"].items()) + ".", ""]
     return md
 
 
