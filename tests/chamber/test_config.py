@@ -193,7 +193,7 @@ def test_full_size_bc1_particle_count():
 def test_estimate_arithmetic():
     job = C.load_job(JOBS / "enel_ismes_bc1_122.toml")
     one = E.estimate(job)
-    two = E.estimate(job, rate=2e6, ranks=4)
+    two = E.estimate(job, rate=E.DEFAULT_RATE / 2, ranks=4)
     assert two.seconds == pytest.approx(one.seconds / 2)
     assert one.penetration_steps == math.ceil(0.7 / 0.1 / one.dt)
     assert one.seconds == pytest.approx(one.steps * one.particles / E.DEFAULT_RATE)

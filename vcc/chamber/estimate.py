@@ -36,9 +36,12 @@ grains' step exceeds the grain-cone step is refused here (``vcc check``) rather 
 beyond ``LONG_JOB_SECONDS`` (a day) on the given ranks gets a warning.
 
 Time = steps x particles / (rate x ranks), ``rate`` = particle-steps per second per core: default
-``DEFAULT_RATE`` = 4e6, measured with ``vcc bench`` (20,000 spheres, 1 rank: 3.99e6 particle-steps/s on the
-2-core development machine; 3.5e6 at 160,000). Division by ranks assumes ideal scaling (LAMMPS reaches 1.9x
-on 2 ranks on this machine, REFERENCE.md §6); walls, the cone and output are not counted.
+``DEFAULT_RATE`` = :func:`measured_rate`, from the kernels' measured costs in ``COSTS`` (the bench step: one
+particle's integration + its candidate pairs' forces + its share of a neighbour rebuild) times the measured
+ratio of the chamber workload to the bench (``benchmarks/chamber_workload.py``: the small chamber's
+penetration, walls, cone, servos and output included, against the bench physics, in one process). Division
+by ranks assumes ideal scaling (2 ranks measured at 0.92 of it with ``benchmarks/side_by_side.py``);
+``vcc check --ranks P`` prints the simulated decomposition's own prediction (vcc.chamber.scaleout).
 """
 from __future__ import annotations
 
@@ -51,10 +54,45 @@ from vcc.chamber.specimen import SpecimenSpec, specimen_radii
 from vcc.engine.timestep import stable_time_step
 from vcc.units import JobError
 
-__all__ = ["DEFAULT_RATE", "BYTES_PER_PARTICLE", "BASE_BYTES_PER_RANK", "CONSOLIDATION_CROSSINGS",
+__all__ = ["COSTS", "measured_rate", "DEFAULT_RATE", "BYTES_PER_PARTICLE", "BASE_BYTES_PER_RANK", "CONSOLIDATION_CROSSINGS",
            "GENERATION", "EXPANSION_STAGES", "LONG_JOB_SECONDS", "long_job_warning", "ZoneEstimate", "Estimate", "estimate", "format_estimate", "wave_speed"]
 
-DEFAULT_RATE = 4.0e6             # particle-steps / s / core (vcc bench, 1 rank)
+# Measured on the 2-core development VM (x86_64) on 2026-12-15 (session 2, after the wall candidate list) with
+# ``python -m vcc.tools.costs`` (compute: the vcc bench physics on pack20k, 20,000 grains, 4.08 candidate pairs
+# per grain, 2,000 timed steps, six untouched plane walls; wall-clock phases scaled by the process's CPU
+# share, 0.56, on the shared machine), ``benchmarks/chamber_workload.py --steps 2000 --rounds 3`` (the small
+# chamber, 9,225 grains, 7 walls, 1,320 wall candidates: 6.15e6 particle-steps per CPU second against the
+# bench's 4.83e6 in the same process, ratio 1.27, rounds 1.15-1.43; its walls phase 18 % of a step by the
+# phase timers, i.e. 4.1 ns per particle per wall) and, on 2026-12-15 (session 1), twice ``mpiexec -n 2 python
+# -m vcc.tools.costs --messages`` (median of 2,000 ping-pongs per size, 72 B-288 kB, least squares: 2.5 us +
+# 0.09 ns/B; median of 2,000 two-float allreduces: 1.2 and 1.9 us). Messages went through shared memory on
+# two cores; between cluster nodes latency and allreduce are network figures: rerun both commands on the
+# target machine and pass them as ``costs``.
+COSTS = {
+    "pair_s": 3.07e-08,             # [s] per candidate pair per step (pair force phase)
+    "pairs_per_particle": 4.08,     # [-] candidate pairs per grain of the bench packing the costs were timed on
+    "particle_s": 1.64e-08,         # [s] per owned particle per step (the two half-step kicks and the drift)
+    "wall_scan_s": 4.1e-09,         # [s] per owned particle per wall per step (the candidate-list wall phase)
+    "rebuild_particle_s": 4.3e-06,  # [s] per particle (owned + ghost) per neighbour rebuild (build + halo)
+    "steps_per_rebuild": 1000.0,    # [-] the bench's (a packing at rest); a moving chamber rebuilds more often
+    "chamber_ratio": 1.27,          # [-] chamber workload / bench rate (benchmarks/chamber_workload.py)
+    "ghost_refresh_s": 7.3e-09,     # [s] per ghost row packed or unpacked per step
+    "latency_s": 2.5e-06,           # [s] per message
+    "seconds_per_byte": 9.2e-11,    # [s/B] (11 GB/s)
+    "allreduce_s": 1.5e-06,         # [s] per small allreduce and tree level
+    "date": "2026-12-15",
+    "machine": "development VM, x86_64, 2 cores (shared)",
+}
+
+
+def measured_rate(costs: dict | None = None) -> float:
+    """Chamber particle-steps per second per rank [1/s] from measured kernel costs (module doc)."""
+    c = COSTS if costs is None else costs
+    bench_step = c["particle_s"] + c["pairs_per_particle"] * c["pair_s"] + c["rebuild_particle_s"] / c["steps_per_rebuild"]
+    return c["chamber_ratio"] / bench_step
+
+
+DEFAULT_RATE = measured_rate()   # particle-steps / s / rank (~8.7e6)
 BYTES_PER_PARTICLE = 1.0e3       # [B] (vcc bench bytes_per_particle)
 BASE_BYTES_PER_RANK = 160e6      # [B] interpreter + numpy + compiled kernels (measured RSS)
 CONSOLIDATION_CROSSINGS = 100.0  # wave crossings of max(D, H) to consolidate (an estimate)
@@ -221,7 +259,9 @@ def format_estimate(est: Estimate, job: Job | None = None) -> str:
     L.append(f"  steps: generation ~{est.generation_steps} (an estimate) + consolidation ~{est.consolidation_steps} "
              f"({CONSOLIDATION_CROSSINGS:g} wave crossings of the chamber at {est.wave_speed:.0f} m/s, an estimate) + "
              f"penetration {est.penetration_steps}")
-    L.append(f"  time on {est.ranks} rank(s) at {est.rate:.3g} particle-steps/s per rank: generation "
+    source = (f" (measured kernel costs, {COSTS['date']}, x {COSTS['chamber_ratio']:g} chamber workload)"
+              if est.rate == DEFAULT_RATE else " (given)")
+    L.append(f"  time on {est.ranks} rank(s) at {est.rate:.3g} particle-steps/s per rank{source}: generation "
              f"{_duration(est.generation_seconds)}, consolidation {_duration(est.consolidation_seconds)}, "
              f"penetration {_duration(est.penetration_seconds)}, total {_duration(est.seconds)}")
     L.append(f"  Rd = D/d_c = {est.rd:.4g} (lab {LAB_RD:g}); ~{est.tip_grains:.3g} grains on the cone tip; "

@@ -39,7 +39,7 @@ from domain.plan import (DecompositionPlan, halo_requirement, largest_feasible_r
 from domain.rcb import build_rcb
 from scaling import sample_specimen_radii
 
-from vcc.chamber.estimate import BASE_BYTES_PER_RANK, BYTES_PER_PARTICLE, estimate
+from vcc.chamber.estimate import BASE_BYTES_PER_RANK, BYTES_PER_PARTICLE, COSTS, estimate
 from vcc.chamber.job import Job
 from vcc.engine.neighbor import build_pairs
 from vcc.engine.simulation import RunSettings, size_classes_of
@@ -51,28 +51,6 @@ MAX_RANKS = 4096
 GHOST_BYTES = 580.0        # [B] one ParticleState row with 7 walls (sum of its arrays' nbytes per row)
 COLLECTIVES_PER_STEP = 3   # the displacement/failure max and the two integer wall sums (vcc.engine.simulation)
 
-# Measured on the 2-core development VM (x86_64) on 2026-12-15 with ``python -m vcc.tools.costs`` (compute:
-# the vcc bench physics on pack20k, 20,000 grains, 4.08 candidate pairs per grain, 2,000 timed steps, six
-# untouched plane walls; the wall-clock phases scaled by the process's CPU share, 0.33, because ~6 other jobs
-# shared the two cores, load average ~12) and twice ``mpiexec -n 2 python -m vcc.tools.costs --messages``
-# (median of 2,000 ping-pongs per size, 72 B-288 kB, least squares: 2.5 us + 0.09 ns/B; median of 2,000
-# two-float allreduces: 1.2 and 1.9 us). The pair cost, 48 ns per pair-step = 197 ns per particle-step, and
-# the whole step, 4e6 particle-steps/s, agree with ``vcc bench`` (DEFAULT_RATE). Messages went through shared
-# memory on two oversubscribed cores; between cluster nodes latency and allreduce are network figures (a
-# few microseconds per hop, similar): rerun both commands on the target machine and pass them as ``costs``.
-COSTS = {
-    "pair_s": 4.8e-08,              # [s] per candidate pair per step (pair force phase)
-    "particle_s": 2.3e-08,          # [s] per owned particle per step (the two half-step kicks and the drift)
-    "wall_scan_s": 1.9e-08,         # [s] per owned particle per wall per step
-    "rebuild_particle_s": 4.4e-06,  # [s] per particle (owned + ghost) per neighbour rebuild (build + halo)
-    "steps_per_rebuild": 1000.0,    # [-] the bench's (a packing at rest); a moving chamber rebuilds more often
-    "ghost_refresh_s": 7.3e-09,     # [s] per ghost row packed or unpacked per step
-    "latency_s": 2.5e-06,           # [s] per message
-    "seconds_per_byte": 9.2e-11,    # [s/B] (11 GB/s)
-    "allreduce_s": 1.5e-06,         # [s] per small allreduce and tree level
-    "date": "2026-12-15",
-    "machine": "development VM, x86_64, 2 cores (shared)",
-}
 
 
 def sample_specimen(job: Job, rng=None):

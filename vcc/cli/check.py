@@ -17,8 +17,9 @@ def build_parser() -> argparse.ArgumentParser:
     c.add_argument("--ranks", type=positive_int, default=1, metavar="P", help="MPI ranks (default 1)")
     c.add_argument("--no-decomposition", action="store_true",
                    help="skip the simulated decomposition that --ranks P > 1 runs (sampled specimen, RCB, halo)")
-    c.add_argument("--rate", type=float, default=4.0e6, metavar="R",
-                   help="particle-steps per second per rank (default 4e6, measured with vcc bench)")
+    c.add_argument("--rate", type=float, default=estimate.DEFAULT_RATE, metavar="R",
+                   help=f"particle-steps per second per rank (default {estimate.DEFAULT_RATE:.3g}: the chamber "
+                        "workload from the kernels' measured costs, vcc.chamber.estimate.COSTS)")
     return c
 
 

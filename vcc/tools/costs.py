@@ -8,7 +8,7 @@ Compute: the benchmark of ``vcc bench`` (vcc.tools.bench: 20,000 grains, periodi
 ``Simulation.phase_seconds`` divided by what each phase loops over: the pair phase by candidate pair-steps,
 integrate by particle-steps, walls by particle-wall-steps, neighbour builds by particle-rebuilds. Ghost
 refresh: the pack and unpack kernels (domain.ghosts.pack_xvw / unpack_xvw) on 10^5 rows. The figures it
-printed are stored in vcc.chamber.scaleout.COSTS with the date and machine.
+printed are stored in vcc.chamber.estimate.COSTS with the date and machine.
 """
 from __future__ import annotations
 
@@ -69,7 +69,8 @@ def measure_compute(packing: str = PACK, steps: int = 2000, warmup: int = 200) -
     ghost = (time.process_time() - t) / 20 / (len(rows) + min(n, len(rows)))
     return {"pair_s": ph["pairs"] / pair_steps, "particle_s": ph["integrate"] / (n * steps),
             "wall_scan_s": ph["walls"] / (n * steps * len(walls)),
-            "rebuild_particle_s": (ph["neighbor"] + ph["halo"]) / max(n * rebuilds, 1),
+            # no rebuild in the timed steps (a short run): no figure, rather than the build time of none
+            "rebuild_particle_s": (ph["neighbor"] + ph["halo"]) / (n * rebuilds) if rebuilds else float("nan"),
             "ghost_refresh_s": ghost, "pairs_per_particle": pair_steps / steps / n,
             "steps_per_rebuild": steps / max(rebuilds, 1), "particles": n, "steps": steps, "cpu_share": share}
 
