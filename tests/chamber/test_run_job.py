@@ -61,6 +61,20 @@ def test_run_writes_a_self_describing_results_file(serial):
     sel = (d >= st["depth_from"]) & (d <= st["depth_to"])
     assert st["qc"] == pytest.approx(q[sel].mean(), rel=1e-12)
     assert "steady qc" in proc.stdout and "Ticino chamber correlation" in proc.stdout
+    # the run's own timing (issue #13): stages add up to no more than the whole, the rate is what the
+    # penetration did, its phases are fractions of it, and the results file carries the same figures
+    t = s["timing"]
+    stages = t["generation_seconds"] + t["consolidation_seconds"] + t["penetration_seconds"]
+    assert 0 < stages <= t["total_seconds"] * (1 + 1e-9)
+    assert t["generation_share"] == pytest.approx(t["generation_seconds"] / t["total_seconds"])
+    assert t["penetration_rate_per_rank"] == pytest.approx(s["particles"] * t["penetration_steps"]
+                                                           / t["penetration_seconds"] / s["ranks"])
+    assert t["penetration_steps"] == s["penetration"]["steps"]
+    fractions = t["penetration_phase_fraction"]
+    assert set(fractions) >= {"pairs", "walls", "integrate"} and 0.2 < sum(fractions.values()) <= 1.0 + 1e-9
+    with h5py.File(path) as f:
+        assert f.attrs["timing_penetration_steps"] == t["penetration_steps"]
+        assert f.attrs["timing_generation_share"] == pytest.approx(t["generation_share"])
 
 
 @pytest.mark.slow

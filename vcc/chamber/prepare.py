@@ -153,6 +153,7 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
             gen_flag.restore()
         sim = res.sim
         specimen = _specimen_record(res)
+        specimen["seconds"] = float(res.seconds)       # [s] generation's wall time (this process)
         state = None
     else:
         path0, ck = resume
@@ -221,6 +222,9 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
                                 "gravity": job.run.gravity, "bottom_surcharge_Pa": surcharge},
               "after_consolidation": zone_porosity(sim, spec, job.sand.emin, job.sand.emax),
               "seconds": time.perf_counter() - t0, "checkpoint": path, "interrupted": flag.signum is not None,
+              # [s] wall time of each stage in this process (a resumed run: since the resume)
+              "stage_seconds": {"generation": float(specimen.get("seconds", 0.0)), "consolidation": float(rep.seconds)},
+              "phase_seconds": dict(sim.phase_seconds),
               "stage": "consolidation", "errors": errors, "resumed_from": None if resume is None else resume[0]}
     if flag.signum is not None and checkpoints.written:
         report["checkpoint"] = checkpoints.written[-1]       # the stage checkpoint --resume goes on from

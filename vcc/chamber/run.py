@@ -247,6 +247,7 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
     except ValueError as exc:
         steady = {"error": str(exc)}
     corr = correlation_for(job, rep)
+    timing = _timing(report, sim, pr, time.perf_counter() - t0, resumed=stage == "penetrate")
     interrupted = bool(pr.interrupted)
     depth_reached = float(s["depth"][-1]) if len(s["depth"]) else 0.0
     summary = {"job": job.name, "ranks": sim.domain.size, "particles": sim.n_global, "dt": sim.dt,
@@ -254,7 +255,7 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
                "penetration": {"steps": pr.steps, "seconds": pr.seconds, "interrupted": interrupted,
                                "inertial_number": pr.inertial_number, "depth_target": float(job.cone.depth),
                                "depth_reached": depth_reached},
-               "steady": steady, "correlation": corr, "seconds": {"generate_consolidate": t_cons,
+               "steady": steady, "correlation": corr, "timing": timing, "seconds": {"generate_consolidate": t_cons,
                                                                  "total": time.perf_counter() - t0}}
     if interrupted:
         # the stage checkpoint the signal wrote is where --resume goes on from; the final one is written too
@@ -272,6 +273,7 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
     results = os.path.join(out_dir, f"{job.name}_results.h5")
     if lead:
         meta = {"ranks": sim.domain.size, "particles": sim.n_global, "checksum": summary["checksum"],
+                **{f"timing_{k}": v for k, v in timing.items() if not isinstance(v, dict)},
                 "interrupted": int(interrupted),
                 "checkpoint": final if "final_checkpoint" in summary else "not written",
                 # the wall time of this run up to its results [s] (a resumed run: since the resume, from
@@ -298,6 +300,24 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
             errors.append(str(exc))
     summary["errors"] = errors
     return summary
+
+
+def _timing(report: dict, sim, pr, total: float, resumed: bool = False) -> dict:
+    """The run's own timing: wall seconds per stage (this process; after a resume, since the resume), the
+    generation's share of the whole, the penetration's particle-steps per second per rank and its phases."""
+    stages = dict(report.get("stage_seconds", {}))
+    stages["penetration"] = float(pr.seconds)
+    # the simulation's phase timers run from its start (or restart): what the penetration added to them
+    before = {} if resumed else report.get("phase_seconds", {})
+    phases = {k: float(v) - float(before.get(k, 0.0)) for k, v in sim.phase_seconds.items()}
+    rate = sim.n_global * pr.steps / pr.seconds / sim.domain.size if pr.seconds > 0 else float("nan")
+    out = {"generation_seconds": stages.get("generation", 0.0), "consolidation_seconds": stages.get("consolidation", 0.0),
+           "penetration_seconds": stages["penetration"], "total_seconds": float(total),
+           "generation_share": stages.get("generation", 0.0) / total if total > 0 else float("nan"),
+           "penetration_steps": int(pr.steps), "penetration_rate_per_rank": rate}
+    if phases and pr.seconds > 0:
+        out["penetration_phase_fraction"] = {k: v / pr.seconds for k, v in phases.items()}
+    return out
 
 
 def _snapshot_depth(label: str, series) -> float:
