@@ -13,9 +13,10 @@ import numpy as np
 
 from cone import Penetrometer
 
-from vcc.engine.forces import W_AMAX, W_AMIN, W_ANGLE, W_NX, W_NZ, W_PX, W_PZ, W_RADIUS, W_VX, W_VZ, WALL_CONE, \
+from vcc.engine.forces import W_ANGLE, W_NX, W_NZ, W_PX, W_PZ, W_RADIUS, W_VX, W_VZ, WALL_CONE, \
     WALL_SHAFT
-from vcc.engine.walls.base import Wall, check_positive, check_span, register, tube_mesh, unit_vector
+from vcc.engine.walls.base import Wall, check_positive, register, unit_vector
+from vcc.engine.walls.cylinder import TubeWall
 
 
 @register
@@ -73,41 +74,14 @@ class ConeTipWall(Wall):
 
 @register
 @dataclass
-class ShaftWall(Wall):
+class ShaftWall(TubeWall):
     """Outside of a rigid cylinder of ``radius`` [m] about the axis through ``point`` [m] along ``axis``, over
     the axial span [span[0], span[1]) [m] from ``point`` (the penetrometer's friction sleeve and shaft)."""
 
     KIND = WALL_SHAFT
-    GEOMETRY = {"point": "vector", "axis": "vector", "radius": "scalar", "span": "span"}
 
-    point: tuple = (0.0, 0.0, 0.0)
-    axis: tuple = (0.0, 0.0, 1.0)
     radius: float = 0.0178
     span: tuple = (0.0, 1.0)
-
-    def __post_init__(self):
-        self.point = np.asarray(self.point, float)
-        self.axis = unit_vector(self.axis, "ShaftWall", "axis")
-        self.velocity = np.asarray(self.velocity, float)
-        check_positive("ShaftWall", "radius", self.radius)
-        check_span("ShaftWall", self.span)
-
-    def advance(self, dt: float) -> None:
-        self.point = self.point + dt * self.velocity
-
-    def pack(self) -> np.ndarray:
-        r = self._row()
-        r[W_PX:W_PZ + 1] = self.point
-        r[W_NX:W_NZ + 1] = self.axis
-        r[W_RADIUS] = self.radius
-        r[W_VX:W_VZ + 1] = self.velocity
-        r[W_AMIN], r[W_AMAX] = self.span
-        return r
-
-    def mesh(self, extent: float = 1.0, n: int = 48):
-        """The tube over its span (infinite ends cut at +-``extent`` [m])."""
-        a0, a1 = (float(np.clip(a, -extent, extent)) for a in self.span)
-        return tube_mesh(self.point, self.axis, self.radius, a0, a1, n)
 
 
 def penetrometer_walls(pen: Penetrometer, apex, velocity, tip_contact, sleeve_contact, shaft_contact,
