@@ -41,15 +41,10 @@ from __future__ import annotations
 import numpy as np
 from numba import njit
 
+from vcc.engine.integrate import _damped   # the one local-damping law (signed by the fluctuation here)
+
 __all__ = ["kick_cell", "wrap_cell", "cell_ghosts", "remap_velocity", "image_index", "cell_lengths_after",
            "kinetic_moments"]
-
-
-@njit(cache=True, error_model="numpy", inline="always")
-def _damped(f, vel, alpha):
-    if alpha == 0.0 or vel == 0.0:
-        return f
-    return f - alpha * abs(f) * (1.0 if vel > 0.0 else -1.0)
 
 
 @njit(cache=True, error_model="numpy")

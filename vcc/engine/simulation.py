@@ -527,12 +527,7 @@ class Simulation:
         fixed = self.rotation == ROT_FIXED
         cell = self.cell_rate is not None
         t0 = time.perf_counter()
-        if cell:
-            kick_cell(n, s.x, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
-                      g[0], g[1], g[2], fixed, self.cell_rate, self._cell_centre)
-        else:
-            kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
-                 g[0], g[1], g[2], fixed)
+        self._kick(n, half, a, g, fixed, cell)
         disp2, bad = drift(n, s.x, s.v, s.x0, self.dt, self.v_limit, s.w, s.rotation)
         self.phase_seconds["integrate"] += time.perf_counter() - t0
         self.step_count += 1
@@ -572,13 +567,18 @@ class Simulation:
             self._compute_forces(overlap_halo=True)
         t2 = time.perf_counter()
         n = s.n_local   # migration may have changed it
+        self._kick(n, half, a, g, fixed, cell)
+        self.phase_seconds["integrate"] += time.perf_counter() - t2
+
+    def _kick(self, n, half, alpha, g, fixed, cell) -> None:
+        """Half-step velocity update of the first n rows (in a deforming cell, with the flow's acceleration)."""
+        s = self.state
         if cell:
-            kick_cell(n, s.x, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
+            kick_cell(n, s.x, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, alpha,
                       g[0], g[1], g[2], fixed, self.cell_rate, self._cell_centre)
         else:
-            kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, a,
+            kick(n, s.v, s.w, s.f_int, s.t_int, self.inv_q, s.radius, s.mass, s.inertia, half, alpha,
                  g[0], g[1], g[2], fixed)
-        self.phase_seconds["integrate"] += time.perf_counter() - t2
 
     def run(self, steps: int, callback=None, every: int = 0) -> None:
         """Advance ``steps`` steps; call ``callback(sim)`` every ``every`` steps (a scheduled output step)."""
