@@ -17,7 +17,9 @@ from scaling import MultiScaleZones, porosity_by_zone
 
 from vcc.analysis.shape import assign_rolling_friction
 from vcc.chamber.checkpoints import JobCheckpoints
-from vcc.chamber.consolidate import ConsolidationReport, consolidate, consolidation_stage_text, switch_boundary
+from vcc.chamber.consolidate import (ConsolidationReport, Densification, consolidate, consolidation_stage_text,
+                                     switch_boundary)
+from vcc.chamber.density import specimen_porosity
 # the job's time step and specimen live with the estimate (vcc check prints what the run uses); re-exported
 from vcc.chamber.estimate import job_time_step, specimen_spec, time_step_contacts  # noqa: F401
 from vcc.chamber.job import Job, dumps_job, loads_job
@@ -28,6 +30,19 @@ from vcc.io.checkpoint import read_checkpoint, restart, write_checkpoint
 from vcc.io.outputs import guarded_write
 from vcc.io.signals import install_signal_checkpoint
 from vcc.lab.servo import FixedWall
+
+# generation stops this much above the target porosity (measured, vcc.chamber.density); consolidation's
+# densify stage takes it down to the target at the mean target stress (vcc.chamber.consolidate)
+GENERATION_APPROACH = 0.01
+# the preparation frictions of the densify stage, tried in turn after the job's own (vcc.chamber.consolidate)
+PREPARATION_FRICTIONS = (0.3, 0.2, 0.1, 0.05, 0.02, 0.0)
+
+
+def densification(job: Job, spec: SpecimenSpec) -> Densification:
+    """The job's densify stage: to sand.porosity, measured inside the walls' loose layer."""
+    mu = job.contact.friction
+    return Densification(float(spec.porosity), lambda s: specimen_porosity(s, spec.zones, spec.sector), mu,
+                         (mu,) + tuple(f for f in PREPARATION_FRICTIONS if f < mu))
 
 
 def shape_assigner(job: Job):
@@ -41,8 +56,9 @@ def shape_assigner(job: Job):
                                                   size_correlation=sh.size_correlation)
 
 
-def _specimen_record(res) -> dict:
-    return {"log": list(res.log), "zone_porosity": [float(p) for p in res.porosity.porosity],
+def _specimen_record(res, spec=None) -> dict:
+    extra = {} if spec is None else {"measured": specimen_porosity(res.sim, spec.zones, spec.sector).to_dict()}
+    return {**extra, "log": list(res.log), "zone_porosity": [float(p) for p in res.porosity.porosity],
             "interfaces": [{"radius": float(i.radius), "porosity": [float(p) for p in i.porosity]}
                            for i in res.porosity.interfaces]}
 
@@ -136,7 +152,8 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
                            rotation=job.shape.rotation, friction_during=job.consolidation.generation_friction,
                            density_scale=job.run.density_scale, time_step_contacts=time_step_contacts(job),
                            checkpoint=on_stage, resume=gen_resume, gravity=job.run.gravity,
-                           stop=lambda s: s.domain.any(gen_flag.signum is not None))
+                           stop=lambda s: s.domain.any(gen_flag.signum is not None),
+                           approach=GENERATION_APPROACH)
         except GenerationInterrupted as exc:
             sim = exc.sim
             sim.checkpoint_meta = dict(meta, stage="generation")
@@ -152,7 +169,7 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
         finally:
             gen_flag.restore()
         sim = res.sim
-        specimen = _specimen_record(res)
+        specimen = _specimen_record(res, spec)
         specimen["seconds"] = float(res.seconds)       # [s] generation's wall time (this process)
         state = None
     else:
@@ -188,7 +205,7 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
                           job.sand.emax, sector=spec.sector, tolerance=job.consolidation.stress_tolerance,
                           unbalanced=job.consolidation.unbalanced_force_ratio, progress=progress,
                           stop=lambda: sim.domain.any(flag.signum is not None), on_check=on_check, resume=state,
-                          bottom_surcharge=surcharge)
+                          bottom_surcharge=surcharge, densify=densification(job, spec))
     finally:
         flag.restore()
     if flag.signum is None:              # an interrupted consolidation goes on under BC1 when resumed
@@ -210,6 +227,7 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
               "checksum": sim.checksum(), "specimen_log": specimen["log"],
               "zone_porosity_after_generation": specimen["zone_porosity"],
               "interfaces_after_generation": specimen["interfaces"],
+              "measured_after_generation": specimen.get("measured"),
               "consolidation": {"bc": bd.bc, "stage": consolidation_stage_text(bd.bc),
                                 "converged": rep.converged, "steps": rep.steps,
                                 "wall_stress_Pa": rep.wall_stress, "target_Pa": rep.target,
@@ -219,7 +237,11 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
                                 # BC1 wants sigma_h uniform along the height: each ring's own servo and stress
                                 "sigma_h_per_ring_Pa": [v for k, v in sorted(rep.wall_stress.items(), key=lambda kv: (len(kv[0]), kv[0]))
                                                         if k.startswith("ring")],
-                                "gravity": job.run.gravity, "bottom_surcharge_Pa": surcharge},
+                                "gravity": job.run.gravity, "bottom_surcharge_Pa": surcharge,
+                                "densification": rep.densification,
+                                # porosity overall / per zone / across each interface inside the walls' loose
+                                # layer (vcc.chamber.density), with Dr: what the target n0 is checked on
+                                "measured": rep.measured},
               "after_consolidation": zone_porosity(sim, spec, job.sand.emin, job.sand.emax),
               "seconds": time.perf_counter() - t0, "checkpoint": path, "interrupted": flag.signum is not None,
               # [s] wall time of each stage in this process (a resumed run: since the resume)
@@ -242,7 +264,7 @@ def report_from_dict(d: dict):
     return ConsolidationReport(d["bc"], int(d["steps"]), bool(d["converged"]), dict(d["wall_stress_Pa"]),
                                dict(d["target_Pa"]), float(d["porosity"]), float(d["void_ratio"]),
                                float(d["relative_density"]), float(d["coordination"]), float(d["unbalanced_ratio"]),
-                               0.0)
+                               0.0, densification=d.get("densification"), measured=d.get("measured"))
 
 
 def _flat(d: dict, prefix: str = "") -> dict:

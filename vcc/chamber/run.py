@@ -90,7 +90,9 @@ def correlation_for(job, rep) -> dict:
     sv = rep.wall_stress.get("top", job.boundary.sigma_v)
     rings = [v for k, v in rep.wall_stress.items() if k.startswith("ring")]
     sh = float(np.mean(rings)) if rings else job.boundary.sigma_h
-    dr = float(min(max(rep.relative_density, 0.05), 1.0))
+    # the sand's Dr: measured inside the walls' loose layer (vcc.chamber.density) where the report has it
+    measured = getattr(rep, "measured", None) or {}
+    dr = float(min(max(measured.get("relative_density", rep.relative_density), 0.05), 1.0))
     rd = job.chamber.diameter / job.cone.diameter
     out = {"sigma_v": float(sv), "sigma_h": float(sh), "relative_density": dr, "rd": rd,
            "bc": job.boundary.bc}

@@ -1,7 +1,7 @@
 """Specimen generation: a multi-scaled cylinder (or sector) of grains at a target porosity by radius expansion.
 
 1. Radii per zone are drawn from the zone's scaled grain size distribution until the zone's solid volume is
-   its annulus volume x (1 - n) (scaling.sample_specimen_radii), so the porosity is set by construction.
+   its annulus volume x (1 - n) (scaling.sample_specimen_radii).
 2. Grains are put, shrunk, on a cubic lattice of each zone (spacing from the zone's volume per grain), away
    from the zone's boundaries, so nothing overlaps at the start.
 3. The radii grow back to full size in stages with reduced sliding friction and local damping inside a
@@ -9,8 +9,10 @@
    as in PFC, which cannot by itself reach a dense target in a small chamber, where the walls' loose layers
    take a large share of the volume.
 4. The chamber then shrinks isotropically (top plate down, lateral wall in, at one strain rate) with the
-   reduced friction until its volume gives the target porosity exactly; friction is restored and the
-   specimen settles. Porosity is reported per zone and across each interface.
+   reduced friction until the porosity MEASURED inside the walls' loose layer (vcc.chamber.density) is the
+   target plus ``approach``; friction is restored and the specimen settles. Porosity is reported per zone
+   and across each interface. Consolidation takes the specimen to the target under its stresses
+   (vcc.chamber.consolidate, ``densify``).
 """
 from __future__ import annotations
 
@@ -22,6 +24,7 @@ import numpy as np
 
 from scaling import MultiScaleZones, porosity_by_zone, sample_specimen_radii
 
+from vcc.chamber.density import specimen_porosity
 from vcc.chamber.job import POROSITY_RANGE
 from vcc.chamber.walls import FULL_CIRCLE, SECTORS, chamber_walls
 from vcc.engine.contact import ContactModel
@@ -88,42 +91,72 @@ def _in_sector(x, sector, margin=0.0):
     return ok
 
 
+# the grains start shrunk to this fraction of their lattice spacing (radius of the zone's largest grain / a)
+START_SIZE = 0.3
+
+
 def lattice_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rng):
     """Positions [m] in the cells of a cubic lattice per zone, the shrink factor that keeps every grain apart,
-    and each grain's lattice spacing [m]."""
+    and each grain's lattice spacing [m].
+
+    A zone's sites keep half a spacing off the chamber's walls (lateral, plates, symmetry planes) but only the
+    shrunk grain's own radius off an interface between zones: a band of half a spacing on either side of an
+    interface left empty of centres (what an earlier version did) packed each zone's grains into its
+    interior and left a loose layer at every interface that no later stage closed (measured on the tiny
+    chamber: n 0.47-0.51 across the interface against 0.42 in the zones)."""
     z = spec.zones
     x = np.zeros((len(radii), 3))
     spacing = np.zeros(len(radii))
-    shrink = 1.0
     frac = spec._sector_deg / 360.0
+    # one shrink factor for all (the radii grow by one factor): START_SIZE x the smallest zone spacing-to-
+    # largest-radius ratio, from a first estimate of each zone's spacing
+    a0 = {}
+    for k in range(z.n_zones):
+        idx = np.flatnonzero(zone == k)
+        if len(idx):
+            r_in, r_out = z.inner_radii[k], min(z.outer_radii[k], spec.chamber_radius)
+            a0[k] = 0.97 * (math.pi * (r_out**2 - r_in**2) * spec.height * frac / len(idx)) ** (1.0 / 3.0)
+    shrink = min(START_SIZE * 0.97 ** 4 * a0[k] / radii[zone == k].max() for k in a0)
+    r_wall = spec.chamber_radius
     for k in range(z.n_zones):
         idx = np.flatnonzero(zone == k)
         if not len(idx):
             continue
         r_in, r_out = z.inner_radii[k], min(z.outer_radii[k], spec.chamber_radius)
-        volume = math.pi * (r_out**2 - r_in**2) * spec.height * frac
-        a = 0.97 * (volume / len(idx)) ** (1.0 / 3.0)
+        a = a0[k]
+        gap = shrink * float(radii[idx].max())       # a shrunk grain's radius: off an interface
         while True:
+            lo = r_in + gap if r_in > 0.0 else 0.0
+            hi = r_out - (0.5 * a if r_out >= r_wall * (1.0 - 1e-12) else gap)
             n_side = int(math.ceil(r_out / a)) + 1
             g = np.arange(-n_side, n_side + 1) * a
             gz = np.arange(0.5 * a, spec.height - 0.49 * a, a)
             xx, yy, zz = np.meshgrid(g, g, gz, indexing="ij")
             sites = np.stack([xx.ravel(), yy.ravel(), zz.ravel()], 1)
             rc = np.hypot(sites[:, 0], sites[:, 1])
-            # sites half a spacing away from every wall: the lateral one, and the symmetry planes of a sector
-            keep = (rc >= r_in + 0.5 * a) & (rc <= r_out - 0.5 * a) & _in_sector(sites, spec.sector, 0.5 * a)
+            keep = (rc >= lo) & (rc <= hi) & _in_sector(sites, spec.sector, 0.5 * a)
             sites = sites[keep]
             if len(sites) >= len(idx):
                 break
             a *= 0.97
+        if gap > 0.5 * a:
+            # cannot happen for a zone's own draw (its spacing is ~(volume per grain)^(1/3) > its largest radius)
+            raise RuntimeError(f"lattice of zone {k}: spacing {a:.4g} m too small for its shrunk grains "
+                               f"(radius {gap:.4g} m)")
         pick = rng.choice(len(sites), size=len(idx), replace=False)
         x[idx] = sites[pick]
         spacing[idx] = a
-        shrink = min(shrink, 0.3 * a / radii[idx].max())
     # a lattice expanded as it is jams at its own packing fraction (simple cubic: 0.52): put each grain
-    # anywhere inside its cell, so the expansion starts from a disordered state
+    # anywhere inside its cell, so the expansion starts from a disordered state; a grain whose move would
+    # take its shrunk sphere across a zone interface or the lateral wall stays on its site
     room = np.maximum(0.5 * spacing - shrink * radii, 0.0)
-    x += rng.uniform(-1.0, 1.0, x.shape) * room[:, None]
+    moved = x + rng.uniform(-1.0, 1.0, x.shape) * room[:, None]
+    rc = np.hypot(moved[:, 0], moved[:, 1])
+    inner = np.asarray(z.inner_radii)[zone]
+    outer = np.minimum(np.asarray(z.outer_radii)[zone], r_wall)
+    # (and none across the lateral wall: a corner cell's move can reach beyond it)
+    ok = ((inner <= 0.0) | (rc - shrink * radii >= inner)) & (rc + shrink * radii <= outer)
+    x = np.where(ok[:, None], moved, x)
     return x, shrink, spacing
 
 
@@ -161,6 +194,23 @@ def chamber_volume(spec: SpecimenSpec, walls) -> float:
     return math.pi * walls[2].radius**2 * height * spec._sector_deg / 360.0
 
 
+def measured_porosity(sim, spec: SpecimenSpec):
+    """The specimen's porosity as measured (vcc.chamber.density.specimen_porosity: inside the walls' loose
+    layer), the same on every rank."""
+    return specimen_porosity(sim, spec.zones, spec.sector)
+
+
+def aim_volume(sim, spec: SpecimenSpec, walls, goal: float) -> float:
+    """The chamber volume [m^3] at which the measured porosity would be ``goal`` if the packing shrank with
+    the walls (its solid fraction inside the measured volume scaling with the chamber's), never below the
+    volume whose enclosed porosity is ``goal`` itself (the densest it could ask for)."""
+    n_now = measured_porosity(sim, spec).overall
+    v_now = chamber_volume(spec, walls)
+    s = sim.state
+    solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
+    return max(v_now * (1.0 - n_now) / (1.0 - goal), solid / (1.0 - goal))
+
+
 def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float = 0.1, max_stages: int = 20000,
              steps_per_stage: int = 50, settle_steps: int = 3000, dt_safety: float = 0.2, n_rings: int = 1,
              local_damping: float = 0.7, max_overlap: float = 0.005, max_growth: float = 0.03,
@@ -168,7 +218,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
              rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
              checkpoint=None, resume=None, settle_chunk: int = 500, gravity: float = 0.0,
-             stop=None) -> SpecimenResult:
+             stop=None, approach: float | None = None) -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
@@ -185,6 +235,15 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     stop: optional collective callable(sim) -> bool, asked at the same safe points after ``checkpoint``
     (e.g. a signal flag agreed by all ranks); True raises GenerationInterrupted carrying the simulation and
     the record there, so that the caller can write a checkpoint that ``resume`` goes on from.
+    approach: None (default): the compression stops where the chamber's ENCLOSED volume gives the target
+    porosity exactly (a specimen used as it is made: the bulk is then denser than the target by the walls'
+    loose layer, and a dense target is reached only far above any consolidation stress). A number [-]: it
+    stops where the MEASURED porosity (vcc.chamber.density: the chamber less the loose layer along its
+    walls) is ``porosity + approach``, and consolidation (vcc.chamber.consolidate, ``densify``) takes it to
+    the target under the target stresses: what a chamber job does (vcc.chamber.prepare). (The chamber's enclosed volume is not
+    the target: with up-scaled grains the walls' loose layer is a few per cent of it, and a chamber shrunk
+    to it packs the bulk far denser than the target: measured on the small chamber, 0.345 inside, 1.7 MPa,
+    overlaps of 0.19 radii, all of it released again by consolidation.)
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
@@ -281,15 +340,35 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
         log.append(f"time step {sim.dt:.4g} s after expansion ({dt_safety} x critical {ts.critical:.4g} s, "
                    f"{ts.governed_by})")
         phase = "compress"
-    # isotropic compression to the target porosity (exact: from the chamber's volume)
+    # isotropic compression to the target porosity, measured inside the walls' loose layer: the chamber
+    # shrinks to the volume that would give it if the packing shrank with the walls, the porosity is measured
+    # there and the next volume aimed from it, until it is within 1e-3 of porosity + approach
     solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
+    goal = None if approach is None else spec.porosity + approach
     if phase == "compress":
-        v_target = solid / (1.0 - spec.porosity)
+        v_target = counters.get("v_target")
+        if v_target is None:
+            v_target = solid / (1.0 - spec.porosity) if goal is None else aim_volume(sim, spec, walls, goal)
         rate = strain_per_step / sim.dt                              # [1/s]
         chunk = 100
         for _ in range(100_000):
             if chamber_volume(spec, walls) <= v_target * (1.0 + 1e-9):   # the last chunk ends on it to round-off
-                break
+                if goal is None:
+                    break
+                top.normal_speed = 0.0
+                for ring in rings:
+                    ring.normal_speed = 0.0
+                # let the packing follow the walls before measuring
+                sim.run(chunk)
+                n_now = measured_porosity(sim, spec).overall
+                if n_now <= goal + 1e-3:
+                    break
+                v_next = aim_volume(sim, spec, walls, goal)
+                if v_next >= v_target * (1.0 - 1e-9):
+                    break       # at the densest volume it may ask for (the enclosed porosity at the goal)
+                v_target = v_next
+                save(sim, ("compress", {"v_target": v_target}))
+                continue
             height = top.point[2] - walls[0].point[2]
             # remaining volumetric strain over 3 axes -> steps at this rate (at least one chunk)
             remaining = 1.0 - (v_target / chamber_volume(spec, walls)) ** (1.0 / 3.0)
@@ -300,14 +379,17 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
             sim.run(steps)
             if progress:
                 progress("compress", v_target / chamber_volume(spec, walls), 1.0)
-            # each chunk's speeds come from the walls' positions alone: a restart here goes on exactly
-            save(sim, ("compress", {}))
+            # each chunk's speeds come from the walls' positions and the aimed volume alone: a restart here goes
+            # on exactly
+            save(sim, ("compress", {"v_target": v_target}))
         top.normal_speed = 0.0
         for ring in rings:
             ring.normal_speed = 0.0
-        log.append(f"compressed to porosity {1.0 - solid / chamber_volume(spec, walls):.4f} "
-                   f"(target {spec.porosity}), chamber radius {rings[0].radius:.5f} m, height "
-                   f"{top.point[2] - walls[0].point[2]:.5f} m")
+        aim = (f"target {spec.porosity} in the enclosed volume" if goal is None else
+               f"aimed at {goal:.4f} = target {spec.porosity} + approach {approach}")
+        log.append(f"compressed to porosity {1.0 - solid / chamber_volume(spec, walls):.4f} in the enclosed "
+                   f"volume, {measured_porosity(sim, spec).overall:.4f} measured ({aim}), chamber radius "
+                   f"{rings[0].radius:.5f} m, height {top.point[2] - walls[0].point[2]:.5f} m")
         sim.set_friction(contact.friction)
         phase, counters = "settle", {"done": 0}
     done = int(counters.get("done", 0))

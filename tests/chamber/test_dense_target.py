@@ -1,0 +1,107 @@
+"""A chamber specimen at the dense target after consolidation (issue #12): n0 = 0.375 (Ticino, Dr ~ 94 %).
+
+The porosity is measured here INDEPENDENTLY of the code's own measure (vcc.chamber.density, exact sphere parts
+by quadrature): the measured volume (the chamber less one coarsest-zone mean diameter along every wall, the
+definition of vcc.chamber.density) is voxelised at 0.5 mm and a voxel is solid when its centre lies inside a
+sphere. Tolerances: overall within 0.005 of n0, every zone and every shell either side of the zone
+interface within 0.01 (a factor-two slip in a volume or a missed zone gives errors of 0.1 and more).
+"""
+import math
+
+import numpy as np
+import pytest
+
+import scaling
+import vcc
+from porosity import voxel_porosity
+from vcc.chamber.consolidate import Densification, consolidate
+from vcc.chamber.density import specimen_porosity
+from vcc.chamber.prepare import GENERATION_APPROACH, PREPARATION_FRICTIONS
+from vcc.chamber.specimen import SpecimenSpec, generate
+
+N0 = 0.375
+SIGMA_V, SIGMA_H = 122e3, 54e3          # the small chamber's (and the seeds' first) stresses [Pa]
+
+
+@pytest.fixture(scope="module")
+def dense():
+    # ~2,000 grains: x16 inside r = 3.5 cm, x22 out to the wall at 8 cm, 8 cm high
+    zones = scaling.MultiScaleZones((scaling.ScaleZone(0.035, 16.0), scaling.ScaleZone(0.08, 22.0)))
+    spec = SpecimenSpec(0.08, 0.08, zones, scaling.ticino_ts4(), porosity=N0, seed=5)
+    mu = 0.6
+    model = vcc.ContactModel(vcc.LinearSpring(E_mod=4e8, k_ratio=2.0), friction=mu)
+    res = generate(spec, model, steps_per_stage=100, settle_steps=1000, verbose=False, density_scale=100.0,
+                   approach=GENERATION_APPROACH)
+    sim = res.sim
+    densify = Densification(N0, lambda s: specimen_porosity(s, zones), mu,
+                            (mu,) + tuple(f for f in PREPARATION_FRICTIONS if f < mu))
+    rep = consolidate(sim, "BC1", SIGMA_V, SIGMA_H, scaling.TICINO_EMIN, scaling.TICINO_EMAX, tolerance=0.01,
+                      unbalanced=0.05, densify=densify)
+    return spec, sim, rep
+
+
+def test_the_voxel_measure_is_exact_on_a_known_packing():
+    # spheres of 3-5.5 mm radius (the grains' sizes here), one per 12 mm cell at a random place inside it
+    # (none overlap), kept where they lie wholly inside one zone of the measured volume: the exact answer is
+    # 1 - their volume / the volume, per zone and overall
+    rng = np.random.default_rng(0)
+    a = 0.012
+    g = np.arange(-0.066, 0.0661, a)
+    X, Y, Z = np.meshgrid(g, g, np.arange(0.006, 0.08, a), indexing="ij")
+    c = np.stack([X.ravel(), Y.ravel(), Z.ravel()], 1)
+    r = rng.uniform(0.003, 0.0055, len(c))
+    x = c + rng.uniform(-1.0, 1.0, c.shape) * (0.5 * a - r)[:, None]
+    margin, ri = 0.01, 0.03
+    R, za, zb = 0.08 - margin, -0.02 + margin, 0.1 - margin
+    rho = np.hypot(x[:, 0], x[:, 1])
+    keep = ((rho + r <= ri) | ((rho - r >= ri) & (rho + r <= R))) & (x[:, 2] - r >= za) & (x[:, 2] + r <= zb)
+    x, r, rho = x[keep], r[keep], rho[keep]
+    zones = scaling.MultiScaleZones((scaling.ScaleZone(ri, 1.0), scaling.ScaleZone(0.08, 1.0)))
+    got = voxel_porosity(x, r, 0.08, -0.02, 0.1, zones, margin=margin)
+    v = 4.0 / 3.0 * math.pi * r**3
+    h = zb - za
+    exact_inner = 1.0 - v[rho < ri].sum() / (math.pi * ri**2 * h)
+    exact_outer = 1.0 - v[rho > ri].sum() / (math.pi * (R**2 - ri**2) * h)
+    exact = 1.0 - v.sum() / (math.pi * R**2 * h)
+    assert 0.8 < exact < 0.95           # ~500 spheres kept, not an empty box
+    assert got["overall"] == pytest.approx(exact, abs=0.002)
+    assert got["zones"][0] == pytest.approx(exact_inner, abs=0.003)
+    assert got["zones"][1] == pytest.approx(exact_outer, abs=0.003)
+
+
+def test_consolidated_at_both_stresses(dense):
+    spec, sim, rep = dense
+    assert rep.converged, rep.summary()
+    assert rep.densification["reached"], rep.summary()
+    for name, t in rep.target.items():
+        assert abs(rep.wall_stress[name] / t - 1.0) <= 0.01, rep.summary()
+    assert rep.target["top"] == SIGMA_V and rep.target["ring0"] == SIGMA_H
+
+
+def test_overall_porosity_is_the_dense_target(dense):
+    spec, sim, rep = dense
+    got = measured(dense)
+    assert abs(got["overall"] - N0) <= 0.005, (got, rep.summary())
+    # the code's own exact measure agrees with the voxels to the voxel error
+    assert rep.measured["porosity"] == pytest.approx(got["overall"], abs=0.003)
+
+
+def measured(dense):
+    spec, sim, rep = dense
+    walls = {w.name: w for w in sim.walls}
+    return voxel_porosity(sim.ordered("x"), sim.ordered("radius"), walls["ring0"].radius,
+                          float(walls["bottom"].point[2]), float(walls["top"].point[2]), spec.zones)
+
+
+def test_every_zone_at_the_dense_target(dense):
+    got = measured(dense)
+    assert np.all(np.abs(np.asarray(got["zones"]) - N0) <= 0.01), (got, dense[2].summary())
+
+
+@pytest.mark.xfail(strict=True, reason="issue #12 item 2, open: the shell just outside a zone interface is "
+                   "0.02-0.06 denser than the zones (fine grains percolate into the coarser zone's voids during "
+                   "the radius expansion: here 0.350 against 0.375; small chamber 0.314)")
+def test_every_interface_at_the_dense_target(dense):
+    got = measured(dense)
+    for shells in got["interfaces"]:
+        assert np.all(np.abs(np.asarray(shells) - N0) <= 0.01), (got, dense[2].summary())
