@@ -49,6 +49,7 @@ from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.io.checkpoint import rebuild_with_history
 from vcc.lab.measure import max_overlap_ratio
+from vcc.element.band import find_shear_band
 from vcc.element.kinematics import accumulate_rotation, compose_rotation, local_deviatoric_strain, rotation_angle
 from vcc.element.result import RECORD_COLUMNS, _HISTORY_NAMES, TriaxialResult
 from vcc.element.grains import Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks, mass_median_diameter
@@ -352,6 +353,12 @@ def run_periodic(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepa
     x_end = unwrapped
     eq, _ = local_deviatoric_strain(x_start, x_end, spec.strain_radius * prep.d50)
     in_band = np.nan_to_num(eq, nan=0.0) > spec.band_threshold
+    band = find_shear_band(x_start, eq, prep.d50, lengths=l0)
+    band_kw = {"band_found": band.found}
+    if band.found:
+        band_kw.update(band_inclination_deg=band.inclination_deg, band_thickness_d50=band.thickness_d50,
+                       band_contrast=band.contrast, band_rotation_in=float(rotation[band.in_band].mean()),
+                       band_rotation_out=float(rotation[~band.in_band].mean()))
     snaps = np.array(snaps)
     rec["rotation_band"] = snaps[:, in_band].mean(axis=1) if in_band.any() else np.full(len(snaps), np.nan)
     rec["rotation_outside"] = snaps[:, ~in_band].mean(axis=1) if (~in_band).any() else np.full(len(snaps), np.nan)
@@ -367,7 +374,7 @@ def run_periodic(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepa
         band_fraction=float(in_band.mean()), steps=steps, prep_steps=prep.steps,
         seconds=time.perf_counter() - t0, label=spec.label, rotation=rotation, rotation_path=path,
         deviatoric_strain=eq, in_band=in_band, mu_r=np.asarray(mu_r, float), x_start=x_start, x_end=x_end,
-        radius=prep.radius.copy())
+        radius=prep.radius.copy(), **band_kw)
     # the lateral servo's largest relative error over the shearing, every step (checked by the tests)
     result.lateral_stress_error = float(max(lateral_errors)) if lateral_errors else float("nan")
     return result

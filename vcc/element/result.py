@@ -69,6 +69,13 @@ class TriaxialResult:
     prep_steps: int = 0                    # preparation steps [-]
     seconds: float = 0.0                   # wall-clock time of this run (preparation excluded) [s]
     label: str = ""                        # rotation case
+    # the shear band found from the local strain field (vcc.element.band); NaN when none formed
+    band_found: bool = False               # a localised band exists (contrast and R^2 criteria) [-]
+    band_inclination_deg: float = float("nan")   # band plane to the plane normal to the axial direction [deg]
+    band_thickness_d50: float = float("nan")     # full width at half maximum of the eps_q profile [d50]
+    band_contrast: float = float("nan")          # mean eps_q inside / outside the band [-]
+    band_rotation_in: float = float("nan")       # mean net rotation of the band's grains at the end [rad]
+    band_rotation_out: float = float("nan")      # ... of the other grains [rad]
     # per grain, ordered by gid (None after from_csv)
     rotation: np.ndarray | None = None             # net rotation angle in [0, pi] [rad]
     rotation_path: np.ndarray | None = None        # int |w| dt [rad]
@@ -98,12 +105,15 @@ class TriaxialResult:
         return float(-np.polyfit(a, v, 1)[0])
 
     def summary(self) -> str:
+        band = (f"shear band {self.band_inclination_deg:.0f} deg, {self.band_thickness_d50:.1f} d50 thick, rotation "
+                f"in / out {self.band_rotation_in:.4f} / {self.band_rotation_out:.4f} rad" if self.band_found
+                else "no shear band (diffuse strain)")
         return (f"{self.label}: peak q/p {self.peak_stress_ratio:.3f}, max dilation {self.max_dilation:.4f}, "
                 f"final eps_v {self.volumetric_strain[-1]:+.4f} at eps_a {self.axial_strain[-1]:.3f}; band "
                 f"{100 * self.band_fraction:.0f} % of the grains, mean rotation in / out "
                 f"{self.mean_rotation_band:.4f} / {self.mean_rotation_outside:.4f} rad; I = "
                 f"{self.inertial_number:.2e}; porosity {self.initial_porosity:.4f}; {self.steps} steps, "
-                f"{self.seconds:.1f} s")
+                f"{self.seconds:.1f} s; {band}")
 
     # ------------------------------------------------------------------ I/O
     def _columns(self):
@@ -112,7 +122,9 @@ class TriaxialResult:
     def _metadata(self) -> dict:
         meta = {"label": self.label}
         for k in ("inertial_number", "strain_rate", "d50", "dt", "initial_porosity", "mean_rotation_band",
-                  "mean_rotation_outside", "band_fraction", "steps", "prep_steps", "seconds"):
+                  "mean_rotation_outside", "band_fraction", "steps", "prep_steps", "seconds", "band_found",
+                  "band_inclination_deg", "band_thickness_d50", "band_contrast", "band_rotation_in",
+                  "band_rotation_out"):
             meta[k] = getattr(self, k)
         for f in fields(TriaxialSpec):
             meta[f"spec.{f.name}"] = getattr(self.spec, f.name)
@@ -157,7 +169,11 @@ class TriaxialResult:
                                                         "initial_porosity", "mean_rotation_band",
                                                         "mean_rotation_outside", "band_fraction")}
         ints = {k: int(meta.get(k, 0)) for k in ("steps", "prep_steps")}
-        return cls(spec=spec, **arrays, **{k: float(v) for k, v in scal.items()}, **ints,
+        band = {k: float(meta.get(k, float("nan"))) for k in ("band_inclination_deg", "band_thickness_d50",
+                                                               "band_contrast", "band_rotation_in",
+                                                               "band_rotation_out")}
+        band["band_found"] = bool(meta.get("band_found", False))
+        return cls(spec=spec, **arrays, **{k: float(v) for k, v in scal.items()}, **ints, **band,
                    seconds=float(meta.get("seconds", 0.0)), label=str(meta.get("label", spec.label)))
 
     def to_hdf5(self, path) -> str:
