@@ -232,6 +232,26 @@ def test_csv_round_trip(tiny, tmp_path):
     assert header.split(",")[:3] == ["axial_strain", "volumetric_strain", "sigma1"]
 
 
+def test_tiny_run_reports_its_shear_band_or_none(tiny, tmp_path):
+    """The run's band fields are vcc.element.band's answer on its own strain field; without a band every band
+    quantity is NaN (no rotations 'in the band' are reported); the CSV keeps them."""
+    from vcc.element.band import find_shear_band
+    _, res = tiny
+    band = find_shear_band(res.x_start, res.deviatoric_strain, res.d50)
+    assert res.band_found == band.found
+    if band.found:
+        assert res.band_thickness_d50 == pytest.approx(band.thickness_d50)
+        assert res.band_rotation_in == pytest.approx(float(res.rotation[band.in_band].mean()))
+    else:
+        for name in ("band_inclination_deg", "band_thickness_d50", "band_contrast", "band_rotation_in",
+                     "band_rotation_out"):
+            assert math.isnan(getattr(res, name)), name
+        assert "no shear band" in res.summary()
+    back = TriaxialResult.from_csv(res.to_csv(tmp_path / "tx.csv"))
+    assert back.band_found == res.band_found
+    assert back.band_thickness_d50 == res.band_thickness_d50 or math.isnan(back.band_thickness_d50)
+
+
 def test_hdf5_and_plot(tiny, tmp_path):
     _, res = tiny
     path = res.to_hdf5(tmp_path / "tx.h5")
