@@ -18,6 +18,10 @@ Cases (the one change against the baseline):
   n300          300 grains (a new preparation)
   n2000         2,000 grains (a new preparation)
   damping_0.1   local damping 0.1 instead of 0.7 in every stage (a new preparation)
+  walls         the rigid-wall servo box instead of the cell (a new preparation)
+  walls_n2000_long  the rigid-wall box, 2,000 grains, to eps_a 0.12 (does a band form?)
+  mu_0.3        sliding friction 0.3 instead of 0.5 while shearing (the calibration's lever)
+  mu_0.575      sliding friction 0.575 (the seeds' Hostun / Caicos value)
   servo_soft    lateral servo gain 0.25 / trim 5e-4 instead of 0.5 / 2e-3 (preparation gain unchanged)
 Writes one CSV row per case as it finishes: peak q/p, eps_a at peak, q/p at eps_a 0.01 / 0.02 / 0.03, max
 dilation, porosity at p0, mean I, the shear band (vcc.element.band: found, inclination [deg], thickness [d50],
@@ -49,6 +53,10 @@ CHANGES = {
     "n300": {"n_particles": 300},
     "n2000": {"n_particles": 2000},
     "damping_0.1": {"local_damping": 0.1},
+    "walls": {"boundary": "walls"},
+    "walls_n2000_long": {"boundary": "walls", "n_particles": 2000, "axial_strain_max": 0.12, "n_records": 120},
+    "mu_0.3": {"friction": 0.3},
+    "mu_0.575": {"friction": 0.575},
     "servo_soft": {"servo_trim": 5e-4},
 }
 COLUMNS = ("case", "change", "n_particles", "rotation", "initial_porosity", "peak_q_over_p", "eps_a_at_peak",
