@@ -65,3 +65,36 @@ def test_bad_spec_names_the_field():
         SpecimenSpec(0.05, 0.1, zones, scaling.ticino_ts4(), porosity=0.9)
     with pytest.raises(ValueError, match="SpecimenSpec.sector"):
         SpecimenSpec(0.05, 0.1, zones, scaling.ticino_ts4(), porosity=0.4, sector=math.radians(45.0))
+
+
+def _lattice_chamber(sector):
+    """Grains of radius 2 mm on a simple cubic lattice of spacing 4 mm (solid fraction pi/6) filling a chamber of
+    radius 0.1 m and height 0.1 m, or its 90 deg sector, as a stand-in simulation for zone_porosity."""
+    from types import SimpleNamespace
+
+    a = 4e-3
+    g = np.arange(-0.1 + a / 2, 0.1, a)
+    x = np.stack(np.meshgrid(g, g, np.arange(a / 2, 0.1, a), indexing="ij"), -1).reshape(-1, 3)
+    keep = np.hypot(x[:, 0], x[:, 1]) < 0.1 - a / 2
+    if sector < 2 * math.pi:
+        keep &= (x[:, 0] > 0) & (x[:, 1] > 0)
+    x = x[keep]
+    arrays = {"x": x, "radius": np.full(len(x), a / 2)}
+    walls = [vcc.PlaneWall(name="bottom", point=(0, 0, 0), normal=(0, 0, 1)),
+             vcc.PlaneWall(name="top", point=(0, 0, 0.1), normal=(0, 0, -1)),
+             vcc.CylinderWall(name="ring0", radius=0.1)]
+    return SimpleNamespace(ordered=arrays.get, walls=walls)
+
+
+def test_zone_porosity_of_a_sector_is_that_of_the_full_chamber():
+    """The enclosed-volume porosity per zone counts a sector's share of each annulus (it read 0.85 for the
+    90 deg sector of the full-size job, 4x the solid missing)."""
+    from vcc.chamber.prepare import zone_porosity
+    zones = scaling.MultiScaleZones((scaling.ScaleZone(0.05, 1.0), scaling.ScaleZone(0.1, 1.0)))
+    out = {}
+    for sector in (2 * math.pi, math.pi / 2):
+        spec = SpecimenSpec(0.1, 0.1, zones, scaling.ticino_ts4(), porosity=0.4, sector=sector)
+        out[sector] = zone_porosity(_lattice_chamber(sector), spec, 0.578, 0.924)["zone_porosity"]
+    full, quarter = out[2 * math.pi], out[math.pi / 2]
+    assert full[0] == pytest.approx(1 - math.pi / 6, abs=0.02)          # the lattice, away from the wall
+    assert quarter == pytest.approx(full, abs=0.03)

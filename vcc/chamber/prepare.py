@@ -13,13 +13,11 @@ import os
 import time
 import warnings
 
-from scaling import MultiScaleZones, porosity_by_zone
-
 from vcc.analysis.shape import assign_rolling_friction
 from vcc.chamber.checkpoints import JobCheckpoints
 from vcc.chamber.consolidate import (ConsolidationReport, Densification, consolidate, consolidation_stage_text,
                                      switch_boundary)
-from vcc.chamber.density import specimen_porosity
+from vcc.chamber.density import chamber_geometry, porosity_of_arrays, specimen_porosity
 # the job's time step and specimen live with the estimate (vcc check prints what the run uses); re-exported
 from vcc.chamber.estimate import job_time_step, specimen_spec, time_step_contacts  # noqa: F401
 from vcc.chamber.job import Job, dumps_job, loads_job
@@ -64,28 +62,23 @@ def _specimen_record(res, spec=None) -> dict:
 
 
 def zone_porosity(sim, spec: SpecimenSpec, emin: float, emax: float) -> dict:
-    """Porosity and Dr per zone and in the shells either side of each zone interface, measured from the
-    particles (exact sphere-volume parts; scaling.porosity_by_zone) between the plates and inside the lateral
-    wall where it is now (the outer zone ends there)."""
-    planes = {w.name: w for w in sim.walls}
-    rings = [w for w in sim.walls if w.name.startswith("ring")]
-    r_wall = sum(w.radius for w in rings) / len(rings)
-    zs = spec.zones.zones
-    zones = MultiScaleZones(tuple(type(z)(z.outer_radius, z.factor) for z in zs[:-1])
-                            + (type(zs[-1])(r_wall, zs[-1].factor),), spec.zones.centre)
+    """Porosity and Dr per zone and in the shells either side of each zone interface over the whole enclosed
+    volume (between the plates and inside the lateral wall where it is now, the walls' loose layer in; a
+    sector's share of each annulus), measured from the particles: vcc.chamber.density with no margin."""
     x, r = sim.ordered("x"), sim.ordered("radius")
     if x is None:
         return {}
-    por = porosity_by_zone(x, r, zones, (float(planes["bottom"].point[2]), float(planes["top"].point[2])))
+    r_wall, z0, z1 = chamber_geometry(sim.walls)
+    por = porosity_of_arrays(x, r, spec.zones, r_wall, z0, z1, spec.sector, margin=0.0)
 
     def dr(n):
         e = n / (1.0 - n)
         return (emax - e) / (emax - emin)
 
-    return {"zone_porosity": [float(p) for p in por.porosity],
-            "zone_relative_density": [float(dr(p)) for p in por.porosity],
-            "interfaces": [{"radius": float(i.radius), "porosity": [float(p) for p in i.porosity]}
-                           for i in por.interfaces]}
+    return {"zone_porosity": [float(p) for p in por.zones],
+            "zone_relative_density": [float(dr(p)) for p in por.zones],
+            "interfaces": [{"radius": float(z.outer_radius), "porosity": [float(p) for _, p in shells]}
+                           for z, shells in zip(spec.zones.zones[:-1], por.interfaces)]}
 
 
 def run_consolidation(job: Job, out_dir: str = "out", domain=None, verbose: bool = True, progress=None,
