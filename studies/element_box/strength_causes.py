@@ -20,6 +20,7 @@ Cases (the one change against the baseline):
   damping_0.1   local damping 0.1 instead of 0.7 in every stage (a new preparation)
   walls         the rigid-wall servo box instead of the cell (a new preparation)
   walls_n2000_long  the rigid-wall box, 2,000 grains, to eps_a 0.12 (does a band form?)
+  caicos        Caicos-variable rolling resistance (psi 0.94) instead of Hostun's
   mu_0.3        sliding friction 0.3 instead of 0.5 while shearing (the calibration's lever)
   mu_0.575      sliding friction 0.575 (the seeds' Hostun / Caicos value)
   servo_soft    lateral servo gain 0.25 / trim 5e-4 instead of 0.5 / 2e-3 (preparation gain unchanged)
@@ -55,6 +56,7 @@ CHANGES = {
     "damping_0.1": {"local_damping": 0.1},
     "walls": {"boundary": "walls"},
     "walls_n2000_long": {"boundary": "walls", "n_particles": 2000, "axial_strain_max": 0.12, "n_records": 120},
+    "caicos": {"rotation_preset": "variable_low"},
     "mu_0.3": {"friction": 0.3},
     "mu_0.575": {"friction": 0.575},
     "servo_soft": {"servo_trim": 5e-4},
