@@ -38,8 +38,8 @@ restored instead.
 from __future__ import annotations
 
 import dataclasses
+import errno
 import hashlib
-import io
 import json
 import math
 import os
@@ -58,7 +58,7 @@ from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.state import FIELDS as STATE_FIELDS
 from vcc.engine.state import RESTART, fields_with
 from vcc.engine.walls import RECORD_UNITS, WALL_KINDS, WallReading
-from vcc.io.outputs import write_error
+from vcc.io.outputs import free_bytes, write_error
 
 FORMAT = "vcc-checkpoint"
 VERSION = 1
@@ -95,12 +95,19 @@ def _json(obj) -> str:
 
 
 def _digest(datasets: dict) -> str:
-    """SHA-256 of every dataset (name, dtype, shape, bytes), in name order."""
+    """SHA-256 of every dataset (name, dtype, shape, bytes), in name order. The datasets may be arrays or
+    open HDF5 datasets: they are hashed in slices of CHUNK_ROWS rows, so a file's digest needs no more memory
+    than one slice."""
     h = hashlib.sha256()
     for name in sorted(datasets):
-        a = np.ascontiguousarray(datasets[name])
-        h.update(f"{name}:{a.dtype.str}:{a.shape};".encode())
-        h.update(a.tobytes())
+        a = datasets[name]
+        shape = tuple(a.shape)
+        h.update(f"{name}:{np.dtype(a.dtype).str}:{shape};".encode())
+        if not shape:
+            h.update(np.ascontiguousarray(a[()]).tobytes())
+            continue
+        for lo in range(0, shape[0], CHUNK_ROWS):
+            h.update(np.ascontiguousarray(a[lo:lo + CHUNK_ROWS]).tobytes())
     return h.hexdigest()
 
 
@@ -155,16 +162,20 @@ def _wall_record(wall) -> dict:
 
 
 def _local_part(sim) -> dict:
-    """This rank's owned particles and pair history (pairs with any non-zero history bit)."""
+    """This rank's owned particles ordered by gid and its pair history (pairs with any non-zero history bit)
+    ordered by key: O(owned) memory."""
     s = sim.state
     n = s.n_local
-    part = {name: np.array(getattr(s, name)[:n]) for name in PARTICLE_FIELDS}
+    order = np.argsort(s.gid[:n], kind="stable")
+    part = {name: np.ascontiguousarray(getattr(s, name)[:n][order]) for name in PARTICLE_FIELDS}
     m = sim.n_pairs
     keys = pair_keys(sim.pair_p, sim.pair_q, m, s.gid)
     ht, hr = sim.ht[:m], sim.hr[:m]
     # bitwise test: -0.0 is kept (a rebuild would give +0.0)
     live = (ht.view(np.int64) != 0).any(axis=1) | (hr.view(np.int64) != 0).any(axis=1)
-    part["key"], part["ht"], part["hr"] = keys[live], np.array(ht[live]), np.array(hr[live])
+    keys, ht, hr = keys[live], ht[live], hr[live]
+    order = np.argsort(keys, kind="stable")
+    part["key"], part["ht"], part["hr"] = keys[order], ht[order], hr[order]
     return part
 
 
@@ -177,6 +188,24 @@ def _gather(domain, obj):
     return out if domain.rank == 0 else None
 
 
+# Rows of particles per message to the writing rank (and per slice read or hashed): what bounds the memory of
+# a checkpoint write beyond a rank's own particles. 2^16 rows of ~0.2-0.4 kB: ~25 MB.
+CHUNK_ROWS = 1 << 16
+# the largest number of particle rows rank 0 held at once in the last write on this process (tests read it)
+last_write_peak_rows = 0
+
+
+def _chunks(domain, gid: np.ndarray):
+    """The global gid ranges [lo, hi) of the write, each holding at most CHUNK_ROWS particles (bins of
+    CHUNK_ROWS consecutive ids: ids are unique), with their particle counts; empty ranges are skipped.
+    Collective; every rank gets the same list."""
+    g_max = int(domain.max(float(gid[-1]) if len(gid) else -1.0))
+    n_bins = g_max // CHUNK_ROWS + 1 if g_max >= 0 else 0
+    counts = np.bincount(gid // CHUNK_ROWS, minlength=n_bins).astype(np.int64) if n_bins else np.zeros(0, np.int64)
+    counts = domain.sum_int(counts)
+    return [(b * CHUNK_ROWS, (b + 1) * CHUNK_ROWS, int(c)) for b, c in enumerate(counts) if c]
+
+
 def write_checkpoint(sim, path: str, stage: dict | None = None) -> str:
     """Collective: write the whole run state to ``path`` (rank 0 writes) and return the path on every rank.
 
@@ -184,108 +213,182 @@ def write_checkpoint(sim, path: str, stage: dict | None = None) -> str:
     counters and series so far; rank 0's is written), stored as the dataset ``stage`` and covered by its own
     SHA-256; ``Checkpoint.stage`` gives it back (None when absent).
 
+    Memory: no rank holds more than its own particles and one chunk: rank 0 receives the particles a range of
+    CHUNK_ROWS global ids at a time from every rank (with the pairs whose lower id falls in it) and writes them
+    into their rows of the file, which are ordered by gid whatever the number of ranks.
+
     Written to ``path + '.tmp'``, flushed, marked complete, fsynced, then renamed over ``path``: a write
-    killed half way never leaves a half file under the real name. A failure on rank 0 raises on every rank.
+    killed half way never leaves a half file under the real name. The free space is checked for the file's
+    size before anything is written (the HDF5 library, meeting a full disk while it flushes its metadata, can
+    crash the process: measured on a 600 kB tmpfs). A failure on rank 0 raises on every rank.
     A deforming periodic cell (Simulation.set_strain_rate) is refused: its rate, centre and image indices are
     not in the format yet, and a restart would go on with a still box.
     """
+    global last_write_peak_rows
     if getattr(sim, "cell_rate", None) is not None:
         raise ValueError(f"write_checkpoint({path!r}): a deforming periodic cell (rate {list(sim.cell_rate)} 1/s) "
                          "cannot be checkpointed yet: the format does not record the cell's rate and centre")
     path = os.fspath(path)
-    parts = _gather(sim.domain, _local_part(sim))
+    domain = sim.domain
+    root = domain.rank == 0
+    part = _local_part(sim)
+    chunks = _chunks(domain, part["gid"])
+    n_total = sum(c for _, _, c in chunks)
+    n_pairs_bound = int(domain.sum_int(np.array([len(part["key"])], np.int64))[0])
+    tmp = path + ".tmp"
+    writer = None
     error = None
-    if sim.domain.rank == 0:
+    if root:
         try:
-            _write_file(sim, path, parts, stage)
+            writer = _Writer(sim, tmp, n_total, n_pairs_bound)
         except Exception as exc:  # noqa: BLE001 - reported on every rank below
-            error = f"checkpoint {write_error(path, exc)} (the previous {os.path.basename(path)}, if any, is kept)"
-    errors = [e for e in sim.domain.allgather(error) if e]
+            error = exc
+    peak = 0
+    lo_gid = part["key"] >> 32
+    off = 0
+    for g0, g1, count in chunks:
+        a, b = np.searchsorted(part["gid"], [g0, g1])
+        c, d = np.searchsorted(lo_gid, [g0, g1])
+        piece = {k: part[k][a:b] for k in PARTICLE_FIELDS}
+        piece.update({k: part[k][c:d] for k in CONTACT_FIELDS})
+        pieces = _gather(domain, piece)
+        del piece
+        if root and writer is not None and error is None:
+            try:
+                peak = max(peak, sum(len(p["gid"]) for p in pieces))
+                writer.add(pieces, off, count)
+            except Exception as exc:  # noqa: BLE001 - reported on every rank below
+                error = exc
+        pieces = None
+        off += count
+    if root:
+        last_write_peak_rows = peak
+        try:
+            if error is None:
+                if n_total != sim.n_global:
+                    raise RuntimeError(f"{n_total} particle rows gathered for {sim.n_global} particles: a "
+                                       "particle is missing or owned twice")
+                writer.finish(stage)
+                os.replace(tmp, path)
+        except Exception as exc:  # noqa: BLE001 - reported on every rank below
+            error = exc
+        if error is not None:
+            if writer is not None:
+                writer.abandon()
+            if os.path.exists(tmp):
+                os.remove(tmp)
+            error = f"checkpoint {write_error(path, error)} (the previous {os.path.basename(path)}, if any, is kept)"
+    errors = [e for e in domain.allgather(error) if e]
     if errors:
         raise OSError(errors[0])
     return path
 
 
-def _write_file(sim, path: str, parts: list, stage: dict | None = None) -> None:
-    cat = {k: np.concatenate([p[k] for p in parts]) for k in parts[0]}
-    order = np.argsort(cat["gid"], kind="stable")
-    particles = {k: cat[k][order] for k in PARTICLE_FIELDS}
-    if len(np.unique(particles["gid"])) != len(order) or len(order) != sim.n_global:
-        raise RuntimeError(f"{len(order)} particle rows gathered for {sim.n_global} particles: a particle is "
-                           "missing or owned twice")
-    keys, first = np.unique(cat["key"], return_index=True)   # sorted, one row per pair
-    contacts = {"key": keys, "ht": cat["ht"][first], "hr": cat["hr"][first]}
-    datasets = {f"particles/{k}": v for k, v in particles.items()}
-    datasets.update({f"contacts/{k}": v for k, v in contacts.items()})
-    walls = [_wall_record(w) for w in sim.walls]
+class _Writer:
+    """Rank 0's side of a checkpoint write: the HDF5 file at ``tmp``, filled chunk by chunk."""
 
-    tmp = path + ".tmp"
-    try:
-        # HDF5 is built in memory and written with plain file I/O: the HDF5 library, meeting a full disk
-        # while it flushes its metadata, can crash the process (a segmentation fault, measured on a 600 kB
-        # tmpfs); a plain write fails with ENOSPC, which write_checkpoint turns into a message
-        buf = io.BytesIO()
-        _write_tmp(sim, buf, datasets, walls, len(order), len(keys), stage)
-        with open(tmp, "wb") as fh:
-            fh.write(buf.getbuffer())
-            fh.flush()
+    def __init__(self, sim, tmp: str, n_particles: int, n_pairs_bound: int):
+        self.sim = sim
+        self.tmp = tmp
+        n_walls = len(sim.walls)
+        row = sum(np.dtype(STATE_FIELDS[k].dtype).itemsize * int(np.prod(STATE_FIELDS[k].trailing(n_walls)))
+                  for k in PARTICLE_FIELDS)
+        need = n_particles * row + n_pairs_bound * 56 + (1 << 20)   # data, pairs (at most), metadata
+        free = free_bytes(tmp)
+        if 0 <= free < need:
+            raise OSError(errno.ENOSPC, f"No space left: the checkpoint needs about {need} B, {free} B free")
+        self.f = f = h5py.File(tmp, "w")
+        self.n_pairs = 0
+        self.names = []
+        for name in PARTICLE_FIELDS:
+            fd = STATE_FIELDS[name]
+            d = f.create_dataset(f"particles/{name}", shape=(n_particles,) + fd.trailing(n_walls), dtype=fd.dtype)
+            d.attrs["unit"] = fd.unit
+            self.names.append(d.name.lstrip("/"))
+        for name, (shape, dtype, unit) in CONTACT_FIELDS.items():
+            d = f.create_dataset(f"contacts/{name}", shape=(0,) + shape, maxshape=(None,) + shape, dtype=dtype,
+                                 chunks=(4096,) + shape)
+            d.attrs["unit"] = unit
+            self.names.append(d.name.lstrip("/"))
+
+    def add(self, pieces: list, off: int, count: int) -> None:
+        """Write the particles of one gid range (rows off..off+count) and its pairs (one row per pair)."""
+        f = self.f
+        gid = np.concatenate([p["gid"] for p in pieces])
+        order = np.argsort(gid, kind="stable")
+        if len(order) != count or (count > 1 and not np.all(np.diff(gid[order]) > 0)):
+            raise RuntimeError(f"{len(order)} particle rows gathered for {count} ids in a range: a particle is "
+                               "missing or owned twice")
+        for name in PARTICLE_FIELDS:
+            f[f"particles/{name}"][off:off + count] = np.concatenate([p[name] for p in pieces])[order]
+        keys = np.concatenate([p["key"] for p in pieces])
+        keys, first = np.unique(keys, return_index=True)   # sorted, one row per pair (rank order: the first)
+        m = len(keys)
+        if m:
+            k0 = self.n_pairs
+            for name in CONTACT_FIELDS:
+                d = f[f"contacts/{name}"]
+                d.resize(k0 + m, axis=0)
+                d[k0:k0 + m] = keys if name == "key" else np.concatenate([p[name] for p in pieces])[first]
+            self.n_pairs = k0 + m
+
+    def finish(self, stage) -> None:
+        f = self.f
+        _write_attrs(self.sim, f, len(f["particles/gid"]), self.n_pairs, stage)
+        f.attrs["sha256"] = _digest({name: f[name] for name in self.names})
+        f.attrs["sha256_state"] = state_digest(f)
+        f.flush()
+        f.attrs["complete"] = 1          # last: a file without it was never finished
+        f.flush()
+        f.close()
+        with open(self.tmp, "rb+") as fh:
             os.fsync(fh.fileno())
-        del buf
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.remove(tmp)
-        raise
+
+    def abandon(self) -> None:
+        try:
+            self.f.close()
+        except Exception:  # noqa: BLE001 - the file is removed anyway
+            pass
 
 
-def _write_tmp(sim, tmp: str, datasets: dict, walls: list, n_particles: int, n_pairs: int,
-               stage: dict | None = None) -> None:
-    with h5py.File(tmp, "w") as f:
-        a = f.attrs
-        a["format"] = FORMAT
-        a["version"] = VERSION
-        a["complete"] = 0
-        a["step"] = int(sim.step_count)
-        a["time"] = float(sim.time)
-        a["time_unit"] = "s"
-        a["rebuilds"] = int(sim.rebuilds)
-        a["n_contacts"] = int(sim.n_contacts)
-        a["n_particles"] = n_particles
-        a["n_pairs"] = n_pairs
-        a["n_walls"] = len(walls)
-        a["ranks"] = int(sim.domain.size)
-        a["settings"] = _json({k: _describe(getattr(sim.settings, k)) for k in sim.settings.__dataclass_fields__})
-        a["settings_units"] = _json({"dt": "s", "gravity": "m/s^2", "skin": "m", "v_limit": "m/s"})
-        a["contact"] = _json(_describe(sim.contact))
-        a["contact_params"] = np.asarray(sim.params, float)
-        a["wall_params"] = np.asarray(sim.wall_params, float)     # per wall, after wall_contact and friction
-        if sim.box is not None:
-            a["box_lo"] = np.asarray(sim.box.lo, float)
-            a["box_hi"] = np.asarray(sim.box.hi, float)
-            a["box_periodic"] = np.asarray(sim.box.periodic, np.int8)
-            a["box_unit"] = "m"
-        a["vcc_version"] = __version__
-        for name, data in datasets.items():
-            d = f.create_dataset(name, data=data)
-            group, leaf = name.split("/")
-            d.attrs["unit"] = STATE_FIELDS[leaf].unit if group == "particles" else CONTACT_FIELDS[leaf][2]
-        g = f.create_group("walls")
-        for k, rec in enumerate(walls):
-            wg = g.create_group(str(k))
-            for key, value in rec.items():
-                wg.attrs[key] = value
-            wg.attrs["units"] = _json(RECORD_UNITS)
-        if stage is not None:
-            text = _json(stage)
-            f.create_dataset("stage", data=text)
-            a["stage_sha256"] = hashlib.sha256(text.encode()).hexdigest()   # under the state digest below
-        for key, value in (getattr(sim, "checkpoint_meta", None) or {}).items():
-            a[f"meta_{key}"] = value            # e.g. the job as TOML: a restart compares it with its job
-        a["sha256"] = _digest(datasets)
-        a["sha256_state"] = state_digest(f)
-        f.flush()
-        a["complete"] = 1          # last: a file without it was never finished
-        f.flush()
+def _write_attrs(sim, f, n_particles: int, n_pairs: int, stage: dict | None = None) -> None:
+    walls = [_wall_record(w) for w in sim.walls]
+    a = f.attrs
+    a["format"] = FORMAT
+    a["version"] = VERSION
+    a["complete"] = 0
+    a["step"] = int(sim.step_count)
+    a["time"] = float(sim.time)
+    a["time_unit"] = "s"
+    a["rebuilds"] = int(sim.rebuilds)
+    a["n_contacts"] = int(sim.n_contacts)
+    a["n_particles"] = n_particles
+    a["n_pairs"] = n_pairs
+    a["n_walls"] = len(walls)
+    a["ranks"] = int(sim.domain.size)
+    a["settings"] = _json({k: _describe(getattr(sim.settings, k)) for k in sim.settings.__dataclass_fields__})
+    a["settings_units"] = _json({"dt": "s", "gravity": "m/s^2", "skin": "m", "v_limit": "m/s"})
+    a["contact"] = _json(_describe(sim.contact))
+    a["contact_params"] = np.asarray(sim.params, float)
+    a["wall_params"] = np.asarray(sim.wall_params, float)     # per wall, after wall_contact and friction
+    if sim.box is not None:
+        a["box_lo"] = np.asarray(sim.box.lo, float)
+        a["box_hi"] = np.asarray(sim.box.hi, float)
+        a["box_periodic"] = np.asarray(sim.box.periodic, np.int8)
+        a["box_unit"] = "m"
+    a["vcc_version"] = __version__
+    g = f.create_group("walls")
+    for k, rec in enumerate(walls):
+        wg = g.create_group(str(k))
+        for key, value in rec.items():
+            wg.attrs[key] = value
+        wg.attrs["units"] = _json(RECORD_UNITS)
+    if stage is not None:
+        text = _json(stage)
+        f.create_dataset("stage", data=text)
+        a["stage_sha256"] = hashlib.sha256(text.encode()).hexdigest()   # under the state digest below
+    for key, value in (getattr(sim, "checkpoint_meta", None) or {}).items():
+        a[f"meta_{key}"] = value            # e.g. the job as TOML: a restart compares it with its job
 
 
 # ---------------------------------------------------------------------------------------------- reading
