@@ -183,8 +183,13 @@ class MPIDomain:
         one per rank)."""
         check_thickness(self.tree.lo, self.tree.hi, interaction_range)
 
-    def setup(self, state, interaction_range: float) -> None:
+    def setup(self, state, interaction_range: float, distributed: bool = False) -> None:
         """Decompose the (identical on every rank) initial particles by count and keep this rank's share.
+
+        distributed: each rank holds a disjoint part of the particles instead (a restart reading its slice of
+        a checkpoint): the same bisection of the same points, then every particle goes to its owner, and each
+        rank's rows are put in global-id order -- the order the identical-set path keeps when its set is
+        ordered by id, as a checkpoint's is. Memory O(N/P).
 
         interaction_range = 2 r_max + skin [m] (the global one). No subdomain thickness is required: ghosts go
         straight to every rank within reach and migration is all-to-all (domain.plan's module doc;
@@ -193,18 +198,28 @@ class MPIDomain:
         with ``strict_halo`` they are refused, naming the largest rank count that has none.
         """
         n = state.n_local
-        # every rank holds all particles: bisect a disjoint 1/P slice each, so the sums count each once
-        mine = np.arange(self.rank, n, self.size)
-        self._decompose(state.x[mine], np.ones(len(mine)))
+        if distributed:
+            self._decompose(state.x[:n], np.ones(n))
+        else:
+            # every rank holds all particles: bisect a disjoint 1/P slice each, so the sums count each once
+            mine = np.arange(self.rank, n, self.size)
+            self._decompose(state.x[mine], np.ones(len(mine)))
         if self.box is not None:
             lo, hi = np.asarray(self.box.lo, float), np.asarray(self.box.hi, float)
             wrap(state.x, n, lo, hi, np.asarray(self.box.periodic, np.bool_))
         owner = self.tree.owner(state.x[:n])
         radius = state.radius[:n]
-        skin = float(interaction_range) - 2.0 * float(radius.max(initial=0.0))
-        need = halo_requirement(self.tree.lo, self.tree.hi, rank_rmax(owner, radius, self.size), skin)
+        r_max = float(radius.max(initial=0.0))
+        rmax_of = rank_rmax(owner, radius, self.size)
+        if distributed:
+            r_max = self.max(r_max)
+            rmax_of = self.max_array(rmax_of)
+        skin = float(interaction_range) - 2.0 * r_max
+        need = halo_requirement(self.tree.lo, self.tree.hi, rmax_of, skin)
         thin = thickness_violations(self.tree.lo, self.tree.hi, need)
         self.thin_subdomains = len({r for r, *_ in thin})
+        if thin and self.strict_halo and distributed:
+            check_thickness(self.tree.lo, self.tree.hi, need)   # no rank holds the set to search a feasible P
         if thin and self.strict_halo:
             # every rank holds every particle here, so each finds the same answer without communicating
             periodic = (False,) * 3 if self.box is None else tuple(self.box.periodic)
@@ -221,9 +236,39 @@ class MPIDomain:
             self.log.append(msg)
             if self.verbose and self.rank == 0:
                 print("vcc: " + msg, flush=True)
+        if distributed:
+            self._send_to_owners(state, owner)
+            order = np.argsort(state.gid[:state.n_local], kind="stable")
+            state.permute_local(order)
+            return
         keep = np.flatnonzero(owner == self.rank)
         state.permute_local(keep)   # keeps the first len(keep) rows in this order
         state.n_local = len(keep)
+
+    def _send_to_owners(self, state, owner) -> None:
+        """Every owned row to the rank ``owner`` names (all migrating fields), the kept ones first."""
+        n = state.n_local
+        send = [None] * self.size
+        for q in range(self.size):
+            if q != self.rank:
+                rows = np.flatnonzero(owner == q)
+                if len(rows):
+                    send[q] = {name: getattr(state, name)[rows].copy() for name in state.migrate_fields}
+        recv = self.comm.alltoall(send)
+        del send
+        stay = np.flatnonzero(owner == self.rank)
+        state.permute_local(stay)
+        state.n_local = len(stay)
+        arrivals = [p for p in recv if p is not None]
+        m = sum(len(p["gid"]) for p in arrivals)
+        state.reserve(state.n_local + m)
+        k = state.n_local
+        for p in arrivals:
+            c = len(p["gid"])
+            for name in state.migrate_fields:
+                getattr(state, name)[k:k + c] = p[name]
+            k += c
+        state.n_local = k
 
     # ------------------------------------------------------------------ migration
     def _migrate(self, state, history):

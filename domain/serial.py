@@ -27,7 +27,7 @@ class SerialDomain:
     comm_seconds = 0.0
     imbalance = 1.0
 
-    def setup(self, state, interaction_range: float) -> None:
+    def setup(self, state, interaction_range: float, distributed: bool = False) -> None:
         """One rank keeps every particle."""
 
     def set_box(self, box: Box) -> None:

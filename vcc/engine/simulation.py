@@ -72,7 +72,11 @@ class Simulation:
 
     def __init__(self, particles: Particles, contact: ContactModel, settings: RunSettings,
                  walls: tuple[Wall, ...] = (), box: Box | None = None, wall_contact: ContactModel | None = None,
-                 domain=None, verbose: bool = True, failure_path: str | None = "vcc_failure.h5"):
+                 domain=None, verbose: bool = True, failure_path: str | None = "vcc_failure.h5",
+                 distributed: bool = False):
+        """``particles``: every particle, the same on every rank; or, with ``distributed``, this rank's disjoint
+        part of them (a restart reading its slice of a checkpoint: memory O(N/P)), the global figures (sizes,
+        masses, count) then coming from reductions over the ranks."""
         self.settings = settings
         self.contact = contact
         self.walls = list(walls)
@@ -108,20 +112,30 @@ class Simulation:
         if rot == ROT_FIXED:
             s.w[:n] = 0.0
         self.state = s
-        # every rank is handed the same particles: global figures come from the full set
-        r_all = particles.radius
-        if n == 0:
+        # every rank is handed the same particles: global figures come from the full set (or, distributed,
+        # from reductions of each rank's part: min as -max of -x, exact)
+        def low(a):
+            v = float(a.min()) if len(a) else math.inf
+            return -self.domain.max(-v) if distributed else v
+
+        def high(a):
+            v = float(a.max()) if len(a) else -math.inf
+            return self.domain.max(v) if distributed else v
+
+        n_global = int(self.domain.sum_int(np.array([n], np.int64))[0]) if distributed else n
+        if n_global == 0:
             raise ValueError("Particles has no particle: at least one is needed")
-        self.skin = settings.skin if settings.skin is not None else 0.2 * float(r_all.min())
-        self._size_dependent(float(r_all.min()), float(r_all.max()))
-        self.n_global = n
+        r_min, r_max = low(particles.radius), high(particles.radius)
+        self.skin = settings.skin if settings.skin is not None else 0.2 * r_min
+        self._size_dependent(r_min, r_max)
+        self.n_global = n_global
         self.inv_q = np.zeros(0)
         self.trow = np.zeros(0, np.int32)
         # time step
-        m_min = float((mass * settings.density_scale).min())
-        i_min = float((inertia * settings.density_scale).min())
+        m_min = low(mass * settings.density_scale)
+        i_min = low(inertia * settings.density_scale)
         self.mass_min, self.inertia_min = m_min, i_min   # [kg], [kg m^2]: critical time steps of added walls
-        rho_min = float((particles.density * settings.density_scale).min())
+        rho_min = low(particles.density * settings.density_scale)
         self.rho_min = rho_min
         self.dt_critical, governed, _ = self._critical(self.walls)
         self.dt = settings.dt
@@ -132,7 +146,7 @@ class Simulation:
         self.v_limit = settings.v_limit if settings.v_limit is not None else 0.5 * self.r_min / self.dt
         self.gravity = np.asarray(settings.gravity, float)
         if self.verbose:
-            print(f"vcc: {n} particles, radius {self.r_min:.4g}-{self.r_max:.4g} m, "
+            print(f"vcc: {n_global} particles, radius {self.r_min:.4g}-{self.r_max:.4g} m, "
                   f"{len(self.class_rmax)} size class(es); dt = {self.dt:.4g} s = "
                   f"{self.dt / self.dt_critical:.3f} x critical {self.dt_critical:.4g} s")
         # contacts
@@ -166,7 +180,7 @@ class Simulation:
         self._cell_image = np.zeros((0, 3), np.int64)
         if self.domain.size > 1:
             self._warm_compile_rank0_first()
-        self.domain.setup(s, self.interaction_range)
+        self.domain.setup(s, self.interaction_range, distributed=distributed)
         self._rebuild(first=True)
         self._check_initial_overlap()
         # forces of the initial state; dt = 0 so that no contact history advances before time does

@@ -413,9 +413,75 @@ class Checkpoint:
     box: dict | None = None    # lo, hi, periodic
     attrs: dict = field(default_factory=dict)
     stage: dict | None = None  # the writer's progress record (write_checkpoint(..., stage=))
+    n_particles: int = -1      # particles in the file (also when particles is None)
 
     def __len__(self):
-        return len(self.particles["gid"])
+        return self.n_particles if self.particles is None else len(self.particles["gid"])
+
+    # a checkpoint read with data=False holds no per-particle array: these read what a rank needs from the
+    # file, CHUNK_ROWS rows at a time (memory O(what is asked) + one chunk)
+    def block(self, lo: int, hi: int) -> dict:
+        """Particle rows lo..hi (in gid order) of every restart field."""
+        if self.particles is not None:
+            return {k: v[lo:hi] for k, v in self.particles.items()}
+        with h5py.File(self.path, "r") as f:
+            return {name: _dataset(f, f"particles/{name}", self)[lo:hi] for name in PARTICLE_FIELDS}
+
+    def rows(self, gids: np.ndarray, names=PARTICLE_FIELDS) -> dict:
+        """The saved values of ``names`` for the particles ``gids`` (any order; each must be in the file)."""
+        gids = np.asarray(gids, np.int64)
+        if self.particles is not None:
+            idx = _rows_of(self, gids)
+            return {name: self.particles[name][idx] for name in names}
+        order = np.argsort(gids, kind="stable")
+        want = gids[order]
+        out = {}
+        found = np.zeros(len(want), bool)
+        with h5py.File(self.path, "r") as f:
+            data = {name: _dataset(f, f"particles/{name}", self) for name in names}
+            for name, d in data.items():
+                out[name] = np.empty((len(want),) + tuple(d.shape[1:]), d.dtype)
+            g_all = f["particles/gid"]
+            for lo in range(0, len(g_all), CHUNK_ROWS):
+                g = g_all[lo:lo + CHUNK_ROWS]
+                a, b = np.searchsorted(want, [g[0], g[-1] + 1])
+                if a == b:
+                    continue
+                idx = np.minimum(np.searchsorted(g, want[a:b]), len(g) - 1)
+                hit = g[idx] == want[a:b]
+                found[a:b] |= hit
+                for name, d in data.items():
+                    out[name][a:b][hit] = d[lo:lo + CHUNK_ROWS][idx[hit]]
+        if not found.all():
+            raise ValueError(f"restart from {self.path}: the simulation holds particles the checkpoint does not")
+        inverse = np.empty_like(order)
+        inverse[order] = np.arange(len(order))
+        return {name: v[inverse] for name, v in out.items()}
+
+    def pairs_of(self, gids: np.ndarray):
+        """The saved pair history (keys, ht, hr) of the pairs with a particle among ``gids``."""
+        mine = np.unique(np.asarray(gids, np.int64))
+
+        def member(g):
+            i = np.minimum(np.searchsorted(mine, g), max(len(mine) - 1, 0))
+            return (mine[i] == g) if len(mine) else np.zeros(len(g), bool)
+
+        def select(keys, ht, hr):
+            sel = member(keys >> 32) | member(keys & 0xFFFFFFFF)
+            return keys[sel], ht[sel], hr[sel]
+
+        if self.contacts is not None:
+            c = self.contacts
+            return select(c["key"], c["ht"], c["hr"])
+        parts = []
+        with h5py.File(self.path, "r") as f:
+            k_all, ht_all, hr_all = f["contacts/key"], f["contacts/ht"], f["contacts/hr"]
+            for lo in range(0, len(k_all), CHUNK_ROWS):
+                sl = slice(lo, lo + CHUNK_ROWS)
+                parts.append(select(k_all[sl], ht_all[sl], hr_all[sl]))
+        if not parts:
+            return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
+        return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
     def run_settings(self):
         kw = dict(self.settings)
@@ -428,10 +494,11 @@ class Checkpoint:
         return Box(tuple(self.box["lo"].tolist()), tuple(self.box["hi"].tolist()),
                    tuple(bool(p) for p in self.box["periodic"]))
 
-    def make_particles(self, density_scale: float = 1.0):
+    def make_particles(self, density_scale: float = 1.0, rows: dict | None = None):
         """vcc.Particles with the saved gid, x, v, w, radius, mu_r, psi, zone and a density giving (up to
-        rounding) the saved mass; restart() overwrites mass and inertia with the saved bits."""
-        p = self.particles
+        rounding) the saved mass; restart() overwrites mass and inertia with the saved bits. ``rows``: of
+        these rows only (a block()), else of every particle."""
+        p = self.particles if rows is None else rows
         r = p["radius"]
         rho = p["mass"] / (4.0 / 3.0 * math.pi * r**3) / density_scale
         return Particles(x=p["x"], radius=r, density=rho, v=p["v"], w=p["w"], mu_r=p["mu_r"], psi=p["psi"],
@@ -455,9 +522,12 @@ def _refuse(path, what):
     return ValueError(f"checkpoint {path} is refused: {what}")
 
 
-def read_checkpoint(path: str) -> Checkpoint:
+def read_checkpoint(path: str, data: bool = True) -> Checkpoint:
     """Read and check a checkpoint file; ValueError (naming the file and the problem) for a file that is not
-    HDF5 or truncated, of another format, of a newer version, never completed, inconsistent, or corrupt."""
+    HDF5 or truncated, of another format, of a newer version, never completed, inconsistent, or corrupt.
+
+    data=False: everything is checked (digest, order) in slices of CHUNK_ROWS rows, but no per-particle or
+    per-pair array is kept (particles and contacts are None; Checkpoint.block/rows/pairs_of read them)."""
     path = os.fspath(path)
     if not os.path.isfile(path):
         raise FileNotFoundError(f"checkpoint {path} not found")
@@ -467,7 +537,7 @@ def read_checkpoint(path: str) -> Checkpoint:
         raise _refuse(path, f"not a readable HDF5 file (truncated or corrupt?): {exc}") from None
     try:
         with f:
-            return _read_open(path, f)
+            return _read_open(path, f, data)
     except ValueError:
         raise
     except Exception as exc:  # noqa: BLE001 - a damaged dataset, a missing key, ...
@@ -478,7 +548,40 @@ def _attr_str(v):
     return v.decode() if isinstance(v, bytes) else str(v)
 
 
-def _read_open(path: str, f) -> Checkpoint:
+class _Zeros:
+    """A dataset absent from an older file (OPTIONAL_DATASETS): zeros of its shape, sliced like an array."""
+
+    def __init__(self, shape, dtype):
+        self.shape, self.dtype = tuple(shape), np.dtype(dtype)
+
+    def __len__(self):
+        return self.shape[0]
+
+    def __getitem__(self, sl):
+        return np.zeros((len(range(*sl.indices(self.shape[0]))),) + self.shape[1:], self.dtype)
+
+
+def _dataset(f, key, ck):
+    """f[key], or zeros of its shape where an older file lacks an optional dataset."""
+    if key in f:
+        return f[key]
+    leaf = key.split("/")[1]
+    return _Zeros((len(ck),) + STATE_FIELDS[leaf].trailing(len(ck.walls)), STATE_FIELDS[leaf].dtype)
+
+
+def _increasing(d) -> bool:
+    """Whether a 1-d dataset is strictly increasing (read in slices)."""
+    last = None
+    for lo in range(0, len(d), CHUNK_ROWS):
+        a = d[lo:lo + CHUNK_ROWS]
+        if len(a) and ((last is not None and a[0] <= last) or not np.all(np.diff(a) > 0)):
+            return False
+        if len(a):
+            last = a[-1]
+    return True
+
+
+def _read_open(path: str, f, data: bool = True) -> Checkpoint:
     a = f.attrs
     fmt = _attr_str(a["format"]) if "format" in a else None
     if fmt != FORMAT:
@@ -501,28 +604,28 @@ def _read_open(path: str, f) -> Checkpoint:
         for name, (shape, dtype) in table.items():
             key = f"{group}/{name}"
             if key not in f and key in OPTIONAL_DATASETS:
-                datasets[key] = np.zeros((length,) + tuple(shape), dtype)
+                datasets[key] = _Zeros((length,) + tuple(shape), dtype)
                 continue
             if key not in f:
                 raise _refuse(path, f"dataset {key} is missing")
-            data = f[key][()]
-            if data.shape != (length,) + tuple(shape):
-                raise _refuse(path, f"dataset {key} has shape {data.shape}, expected {(length,) + tuple(shape)} "
+            d = f[key]
+            if d.shape != (length,) + tuple(shape):
+                raise _refuse(path, f"dataset {key} has shape {d.shape}, expected {(length,) + tuple(shape)} "
                                     "(inconsistent lengths)")
-            if data.dtype != dtype:
-                raise _refuse(path, f"dataset {key} has type {data.dtype}, expected {np.dtype(dtype)}")
-            datasets[key] = data
+            if d.dtype != dtype:
+                raise _refuse(path, f"dataset {key} has type {d.dtype}, expected {np.dtype(dtype)}")
+            datasets[key] = d
     digest = _digest(datasets)
     if "sha256" not in a or _attr_str(a["sha256"]) != digest:
         raise _refuse(path, "the data do not match the stored SHA-256 (corrupt)")
     if "sha256_state" in a and _attr_str(a["sha256_state"]) != state_digest(f):
         raise _refuse(path, "the walls, servo state or run attributes do not match the stored SHA-256 (corrupt)")
-    gid = datasets["particles/gid"]
-    if n and not np.all(np.diff(gid) > 0):
+    if n and not _increasing(datasets["particles/gid"]):
         raise _refuse(path, "particles are not ordered by unique global id")
-    keys = datasets["contacts/key"]
-    if n_pairs and not np.all(np.diff(keys) > 0):
+    if n_pairs and not _increasing(datasets["contacts/key"]):
         raise _refuse(path, "contact keys are not sorted and unique")
+    if data:
+        datasets = {k: d[0:len(d)] if isinstance(d, _Zeros) else d[()] for k, d in datasets.items()}
     if "walls" not in f or len(f["walls"]) != n_walls:
         raise _refuse(path, f"walls group does not hold {n_walls} walls")
     walls = []
@@ -549,8 +652,9 @@ def _read_open(path: str, f) -> Checkpoint:
     return Checkpoint(
         path=path, version=version, step=int(a["step"]), time=float(a["time"]), rebuilds=int(a["rebuilds"]),
         n_contacts=int(a["n_contacts"]), ranks=int(a["ranks"]),
-        particles={k.split("/")[1]: v for k, v in datasets.items() if k.startswith("particles/")},
-        contacts={k.split("/")[1]: v for k, v in datasets.items() if k.startswith("contacts/")},
+        particles={k.split("/")[1]: v for k, v in datasets.items() if k.startswith("particles/")} if data else None,
+        contacts={k.split("/")[1]: v for k, v in datasets.items() if k.startswith("contacts/")} if data else None,
+        n_particles=n,
         walls=walls, settings=json.loads(_attr_str(a["settings"])), contact=json.loads(_attr_str(a["contact"])),
         contact_params=np.asarray(a["contact_params"], float), wall_params=np.asarray(a["wall_params"], float),
         box=box, stage=stage,
@@ -581,9 +685,10 @@ def restart(path, contact, settings=None, walls=None, box=None, domain=None, *, 
     from the file (no controllers). walls_factory: the same as a callable ``walls``. box: None -> the saved
     box. domain: None -> domain.make_domain(box) (an MPIDomain under mpiexec). strict: a different contact
     model or RunSettings raises instead of warning. Other keywords go to Simulation (wall_contact, verbose,
-    failure_path). Every rank reads the file.
+    failure_path). Every rank reads the file, keeping only what it needs: its 1/P slice of the rows (in
+    gid order) to decompose, then the saved state of the particles it owns: memory O(N/P) + CHUNK_ROWS rows.
     """
-    ck = read_checkpoint(path)
+    ck = read_checkpoint(path, data=False)
     if settings is None:
         settings = ck.run_settings()
 
@@ -611,13 +716,23 @@ def restart(path, contact, settings=None, walls=None, box=None, domain=None, *, 
         domain = make_domain(box)
     # the saved state may be compressed beyond the initial-overlap limit: it is not an initial state
     build = dataclasses.replace(settings, max_initial_overlap=math.inf)
-    sim = Simulation(ck.make_particles(settings.density_scale), contact, build, walls=walls, box=box,
-                     domain=domain, **kw)
+    n, rank, size = len(ck), domain.rank, domain.size
+    part = ck.make_particles(settings.density_scale, rows=ck.block(rank * n // size, (rank + 1) * n // size))
+    sim = Simulation(part, contact, build, walls=walls, box=box, domain=domain, distributed=True, **kw)
+    del part
     sim.settings = settings
     if sim.wall_params.shape != ck.wall_params.shape or not np.array_equal(sim.wall_params, ck.wall_params):
         report(["wall contact parameters (wall_contact or a wall's friction)"])
     restore(sim, ck)
     return sim
+
+
+def _all_pairs(ck: Checkpoint):
+    """Every saved pair (one rank owns every particle)."""
+    if ck.contacts is not None:
+        return ck.contacts["key"], ck.contacts["ht"], ck.contacts["hr"]
+    with h5py.File(ck.path, "r") as f:
+        return f["contacts/key"][()], f["contacts/ht"][()], f["contacts/hr"][()]
 
 
 def _rows_of(ck: Checkpoint, gids: np.ndarray) -> np.ndarray:
@@ -631,6 +746,7 @@ def _rows_of(ck: Checkpoint, gids: np.ndarray) -> np.ndarray:
 
 def restore(sim, ck: Checkpoint) -> None:
     """Collective: put checkpoint ``ck`` into ``sim`` (built from ck's particles), ready for its next step.
+    ``ck`` may hold its arrays or not (read_checkpoint(data=False)): each rank reads the rows it owns.
 
     Owned rows get every saved field by gid; walls get their saved state; the neighbour list is rebuilt at the
     last build's positions x0 with the saved history (rebuild_with_history); the saved fixed-point forces,
@@ -644,26 +760,25 @@ def restore(sim, ck: Checkpoint) -> None:
     total = int(sim.domain.sum_int(np.array([n], np.int64))[0])
     if total != len(ck):
         raise ValueError(f"restart from {ck.path}: the simulation has {total} particles, the checkpoint {len(ck)}")
-    rows = _rows_of(ck, s.gid[:n])
-    p = ck.particles
+    saved = ck.rows(s.gid[:n])
     for name in PARTICLE_FIELDS:
-        getattr(s, name)[:n] = p[name][rows]
+        getattr(s, name)[:n] = saved[name]
+    del saved
     for wall, rec in zip(sim.walls, ck.walls):
         _restore_wall(wall, rec, ck.path)
-    c = ck.contacts
-    keys, ht, hr = c["key"], c["ht"], c["hr"]
     if sim.domain.size > 1:
         # this rank's share: pairs with a particle it owns (migration carries them on to the new owner)
-        mine = np.isin(keys >> 32, s.gid[:n]) | np.isin(keys & 0xFFFFFFFF, s.gid[:n])
-        keys, ht, hr = keys[mine], ht[mine], hr[mine]
+        keys, ht, hr = ck.pairs_of(s.gid[:n])
+    else:
+        keys, ht, hr = _all_pairs(ck)
     rebuild_with_history(sim, keys, ht, hr, positions=ck)
     if hasattr(sim.domain, "_rebuilds"):
         sim.domain._rebuilds = ck.rebuilds + 1   # the rebalancing cadence of the uninterrupted run
     # the forces of the last evaluation (migration does not carry them): restored, not recomputed
     n = s.n_local
-    rows = _rows_of(ck, s.gid[:n])
-    s.f_int[:n] = p["f_int"][rows]
-    s.t_int[:n] = p["t_int"][rows]
+    saved = ck.rows(s.gid[:n], ("f_int", "t_int"))
+    s.f_int[:n] = saved["f_int"]
+    s.t_int[:n] = saved["t_int"]
     for wall, rec in zip(sim.walls, ck.walls):
         if "reading_force" in rec:
             wall.reading = WallReading(force=np.array(rec["reading_force"], float),
@@ -704,12 +819,11 @@ def rebuild_with_history(sim, keys, ht, hr, positions=None) -> None:
     """
     s = sim.state
     n = s.n_local
+    gid_sorted = x_sorted = None
     if positions is None:
         gid_now = s.gid[:n].copy()
         order = np.argsort(gid_now)
         gid_sorted, x_sorted = gid_now[order], s.x[:n][order].copy()
-    else:
-        gid_sorted, x_sorted = positions.particles["gid"], positions.particles["x"]
     history = (np.asarray(keys, np.int64), np.ascontiguousarray(ht, float), np.ascontiguousarray(hr, float))
     domain = sim.domain
     s.x[:n] = s.x0[:n]
@@ -717,6 +831,9 @@ def rebuild_with_history(sim, keys, ht, hr, positions=None) -> None:
     # the current (unwrapped) positions back, owned rows by gid (migration and sorting moved rows), then
     # into the ghosts
     n = s.n_local
-    idx = np.searchsorted(gid_sorted, s.gid[:n])
-    s.x[:n] = x_sorted[idx]
+    if positions is None:
+        idx = np.searchsorted(gid_sorted, s.gid[:n])
+        s.x[:n] = x_sorted[idx]
+    else:
+        s.x[:n] = positions.rows(s.gid[:n], ("x",))["x"]
     domain.refresh_halo(s)
