@@ -45,7 +45,12 @@ def main(argv=None):
     ap.add_argument("--check-every", type=int, default=10)
     ap.add_argument("--started", default=None, help="folder: each rank writes pid.<rank> once stepping")
     ap.add_argument("--out", default=None)
+    ap.add_argument("--chunk-rows", type=int, default=0,
+                    help="checkpoint I/O in chunks of this many particles; adds the 'memory' record to the output")
     args = ap.parse_args(argv)
+    import vcc.io.checkpoint as ckmod
+    if args.chunk_rows:
+        ckmod.CHUNK_ROWS = args.chunk_rows
     parts, walls, box, settings = build(Path(args.packing))
     domain = make_domain(box, verbose=False)
     common = dict(box=box, domain=domain, verbose=False, wall_contact=bench_model(), failure_path=None)
@@ -71,6 +76,12 @@ def main(argv=None):
     if args.final_checkpoint:
         write_checkpoint(sim, args.checkpoint)
     result = result_of(sim)
+    if args.chunk_rows:
+        # per rank: particles owned now, the most rows held from a checkpoint file at once (restart), the most
+        # rows rank 0 received at once (final write)
+        result["memory"] = sim.domain.allgather({"n_local": int(sim.state.n_local),
+                                                 "read_peak_rows": ckmod.read_peak_rows,
+                                                 "write_peak_rows": ckmod.last_write_peak_rows})
     if sim.domain.rank == 0:
         text = json.dumps(result)
         if args.out:

@@ -159,6 +159,85 @@ def test_checkpoint_of_two_ranks_restarts_on_one_and_three(reference, serial_che
     assert got == reference
 
 
+@pytest.mark.mpi
+def test_checkpoint_io_holds_a_share_and_a_chunk_on_two_and_four_ranks(reference, serial_checkpoints, tmp_path):
+    # Issue #16: no rank holds all particles to write or read a checkpoint. With chunks of 256 rows (the
+    # default is 2^16), a 2-rank write sends rank 0 at most 256 particle rows at once; a restart of it on 4
+    # ranks holds at most its 1/4 share (4998 / 4 ~ 1250, plus what RCB adds) and one chunk from the file --
+    # the former allgather writer held 4998 rows on rank 0, the former reader 4998 on every rank -- and
+    # continues bit for bit; its final 4-rank write is chunked too and gives the one-rank run's data.
+    from vcc.io.checkpoint import read_checkpoint
+    d, _, _ = serial_checkpoints
+    ck2, ck4 = tmp_path / "ck2.h5", tmp_path / "ck4.h5"
+    o2, o4 = tmp_path / "w2.json", tmp_path / "r4.json"
+    job(2, "--steps", HALF, "--checkpoint", ck2, "--final-checkpoint", "--chunk-rows", 256, "--out", o2)
+    mem2 = json.loads(o2.read_text())["memory"]
+    assert 0 < mem2[0]["write_peak_rows"] <= 256
+    assert read_checkpoint(ck2).attrs["sha256"] == read_checkpoint(d / "ck_1500.h5").attrs["sha256"]
+    job(4, "--restart", ck2, "--steps", STEPS - HALF, "--chunk-rows", 256, "--checkpoint", ck4,
+        "--final-checkpoint", "--out", o4)
+    got = json.loads(o4.read_text())
+    mem4 = got.pop("memory")
+    assert got.pop("ranks") == 4
+    assert got == reference
+    n = 4998
+    assert sum(m["n_local"] for m in mem4) == n
+    for m in mem4:
+        assert 0 < m["read_peak_rows"] <= 1.5 * n / 4 + 256, mem4
+    assert 0 < mem4[0]["write_peak_rows"] <= 256
+    c4 = read_checkpoint(ck4)
+    assert (c4.ranks, c4.step, len(c4)) == (4, STEPS, n)
+
+
+def test_old_layout_and_a_file_without_rotation_restart(reference, serial_checkpoints, tmp_path):
+    # The format is unchanged, but files written before the streaming writer hold every dataset contiguous
+    # (built in memory at once), and the first version-1 files have no particles/rotation: both restart.
+    import vcc.io.checkpoint as ckmod
+    d, _, at_half = serial_checkpoints
+    src = d / "ck_1500.h5"
+
+    def relayout(dst, drop=()):
+        with h5py.File(src, "r") as f, h5py.File(dst, "w") as g:
+            for k, v in f.attrs.items():
+                g.attrs[k] = v
+            for group in ("particles", "contacts"):
+                for name in f[group]:
+                    key = f"{group}/{name}"
+                    if key in drop:
+                        continue
+                    ds = g.create_dataset(key, data=f[key][()])        # contiguous, as the old writer's
+                    ds.attrs["unit"] = f[key].attrs["unit"]
+            f.copy("walls", g)
+            if "stage" in f:
+                f.copy("stage", g)
+            if drop:
+                # the reader digests an absent optional dataset as its zeros (as it did before chunking)
+                data = {key: g[key][()] for group in ("particles", "contacts") for key in
+                        [f"{group}/{name}" for name in g[group]]}
+                data.update({key: np.zeros_like(f[key][()]) for key in drop})
+                g.attrs["sha256"] = ckmod._digest(data)
+                g.attrs["sha256_state"] = ckmod.state_digest(g)
+        return dst
+
+    old = relayout(tmp_path / "old.h5")
+    assert h5py.File(old, "r")["contacts/ht"].chunks is None
+    sim = resume(old)
+    sim.run(STEPS - HALF)
+    assert summary(sim) == reference
+    bare = relayout(tmp_path / "bare.h5", drop=("particles/rotation",))
+    ck = ckmod.read_checkpoint(bare, data=False)
+    assert ck.particles is None and len(ck) == 4998
+    full = ckmod.read_checkpoint(src).particles
+    some = np.array([4000, 17, 2500])          # rows, in no particular order
+    got = ck.rows(full["gid"][some], ("rotation", "x", "wall_ht"))
+    assert got["rotation"].shape == full["rotation"][some].shape and not got["rotation"].any()
+    np.testing.assert_array_equal(got["x"], full["x"][some])
+    np.testing.assert_array_equal(got["wall_ht"], full["wall_ht"][some])
+    with pytest.raises(ValueError, match="holds particles the checkpoint does not"):
+        ck.rows(np.array([full["gid"].max() + 1]))
+    assert resume(bare).step_count == HALF
+
+
 # ------------------------------------------------------------------------------------------ (c) signals
 def wait_for_pids(folder: Path, ranks: int, proc, timeout: float = 90.0) -> list:
     t_end = time.monotonic() + timeout

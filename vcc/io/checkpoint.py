@@ -191,8 +191,15 @@ def _gather(domain, obj):
 # Rows of particles per message to the writing rank (and per slice read or hashed): what bounds the memory of
 # a checkpoint write beyond a rank's own particles. 2^16 rows of ~0.2-0.4 kB: ~25 MB.
 CHUNK_ROWS = 1 << 16
-# the largest number of particle rows rank 0 held at once in the last write on this process (tests read it)
+# instruments (tests read them): the most particle rows rank 0 received at once in the last write, and the
+# most particle rows this process held from a checkpoint file at once (a read of every array counts them all)
 last_write_peak_rows = 0
+read_peak_rows = 0
+
+
+def _held(rows: int) -> None:
+    global read_peak_rows
+    read_peak_rows = max(read_peak_rows, int(rows))
 
 
 def _chunks(domain, gid: np.ndarray):
@@ -424,6 +431,7 @@ class Checkpoint:
         """Particle rows lo..hi (in gid order) of every restart field."""
         if self.particles is not None:
             return {k: v[lo:hi] for k, v in self.particles.items()}
+        _held(max(hi - lo, 0))
         with h5py.File(self.path, "r") as f:
             return {name: _dataset(f, f"particles/{name}", self)[lo:hi] for name in PARTICLE_FIELDS}
 
@@ -435,6 +443,7 @@ class Checkpoint:
             return {name: self.particles[name][idx] for name in names}
         order = np.argsort(gids, kind="stable")
         want = gids[order]
+        _held(len(want) + min(CHUNK_ROWS, len(self)))
         out = {}
         found = np.zeros(len(want), bool)
         with h5py.File(self.path, "r") as f:
@@ -479,6 +488,7 @@ class Checkpoint:
             for lo in range(0, len(k_all), CHUNK_ROWS):
                 sl = slice(lo, lo + CHUNK_ROWS)
                 parts.append(select(k_all[sl], ht_all[sl], hr_all[sl]))
+                _held(min(CHUNK_ROWS, len(self)))
         if not parts:
             return np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3))
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
@@ -625,6 +635,7 @@ def _read_open(path: str, f, data: bool = True) -> Checkpoint:
     if n_pairs and not _increasing(datasets["contacts/key"]):
         raise _refuse(path, "contact keys are not sorted and unique")
     if data:
+        _held(n)
         datasets = {k: d[0:len(d)] if isinstance(d, _Zeros) else d[()] for k, d in datasets.items()}
     if "walls" not in f or len(f["walls"]) != n_walls:
         raise _refuse(path, f"walls group does not hold {n_walls} walls")
@@ -731,6 +742,7 @@ def _all_pairs(ck: Checkpoint):
     """Every saved pair (one rank owns every particle)."""
     if ck.contacts is not None:
         return ck.contacts["key"], ck.contacts["ht"], ck.contacts["hr"]
+    _held(len(ck))      # one rank: it owns every particle anyway
     with h5py.File(ck.path, "r") as f:
         return f["contacts/key"][()], f["contacts/ht"][()], f["contacts/hr"][()]
 
