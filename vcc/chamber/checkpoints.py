@@ -74,7 +74,7 @@ def newest_checkpoint(out_dir: str, name: str, verbose: bool = False):
     carrying a stage record, or (None, None)."""
     for _, path in reversed(_listed(out_dir, name)):
         try:
-            ck = read_checkpoint(path)
+            ck = read_checkpoint(path, data=False)    # checked in full, no per-particle array kept
         except (OSError, ValueError) as exc:
             if verbose:
                 print(f"vcc: skipping {path}: {exc}")

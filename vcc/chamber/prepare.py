@@ -274,7 +274,7 @@ def _flat(d: dict, prefix: str = "") -> dict:
 def job_differences(ck_or_path, job: Job) -> list:
     """Keys (``section.key: file value -> job value``) where ``job`` differs from the job a checkpoint was
     written by (its meta_job_toml); ['(the checkpoint records no job)'] for a file without one."""
-    ck = read_checkpoint(ck_or_path) if isinstance(ck_or_path, (str, os.PathLike)) else ck_or_path
+    ck = read_checkpoint(ck_or_path, data=False) if isinstance(ck_or_path, (str, os.PathLike)) else ck_or_path
     text = ck.attrs.get("meta_job_toml")
     if text is None:
         return ["(the checkpoint records no job)"]
@@ -297,14 +297,14 @@ def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float
     given ones (with a warning: the continuation is then not the uninterrupted run). The file's run is its
     recorded job's sigma_v / sigma_h when it has one (a plate's target may carry more: under gravity the base
     adds the specimen's weight, kept), else the servo targets in the file."""
-    ck = read_checkpoint(path)
+    ck = read_checkpoint(path, data=False)     # no per-particle array: restart() reads each rank's own
     if job is not None:
         diff = job_differences(ck, job)
         if diff and not allow_job_differences:
             raise ValueError(f"restart from {path}: the job differs from the checkpoint's ({'; '.join(diff)}); "
                              "refused (allow_job_differences=True to continue anyway)")
     walls = ck.make_walls(without_controllers=True)
-    r_min = float(ck.particles["radius"].min())
+    r_min = ck.min_of("radius")
     attach_to_walls(walls, bc, sigma_v, sigma_h, sector, 1e-4 * r_min / float(ck.settings["dt"]),
                     tolerance=tolerance)
     for w, rec in zip(walls, ck.walls):

@@ -435,6 +435,14 @@ class Checkpoint:
         with h5py.File(self.path, "r") as f:
             return {name: _dataset(f, f"particles/{name}", self)[lo:hi] for name in PARTICLE_FIELDS}
 
+    def min_of(self, name: str) -> float:
+        """The smallest saved value of the per-particle field ``name`` (e.g. the smallest radius [m])."""
+        if self.particles is not None:
+            return float(self.particles[name].min())
+        with h5py.File(self.path, "r") as f:
+            d = _dataset(f, f"particles/{name}", self)
+            return min(float(d[lo:lo + CHUNK_ROWS].min()) for lo in range(0, len(d), CHUNK_ROWS))
+
     def rows(self, gids: np.ndarray, names=PARTICLE_FIELDS) -> dict:
         """The saved values of ``names`` for the particles ``gids`` (any order; each must be in the file)."""
         gids = np.asarray(gids, np.int64)
