@@ -210,7 +210,8 @@ def test_estimate_arithmetic():
     dt_cone = min(math.sqrt(m / 3e6), math.sqrt(0.4 * m / 3e6))
     dt_grain = job.contact_model().critical_time_step(m, r, 0.5 * 0.9e-3 * 90, 0.4 * m * r * r, 2500)
     assert one.dt_critical == pytest.approx(min(dt_cone, dt_grain))
-    assert one.dt == pytest.approx(0.2 * one.dt_critical)
+    assert job.run.dt_safety == 0.5                     # the dt study's default (studies/dt_safety)
+    assert one.dt == pytest.approx(0.5 * one.dt_critical)
     with pytest.raises(ValueError, match="rate"):
         E.estimate(job, rate=0)
     with pytest.raises(ValueError, match="ranks"):

@@ -385,7 +385,9 @@ class Run(_Section):
     """Integration and output. dt = dt_safety x the critical time step (vcc.chamber.estimate)."""
 
     SECTION = "run"
-    dt_safety: float = _f("number", 0.2, doc="time step / critical time step [-]", gt=0.0, le=1.0)
+    # studies/dt_safety: the small chamber's steady qc at 0.2-0.7 lies within the noise of 0.1 (1.2 sem at most);
+    # 0.5 keeps a margin below the largest tested, for grains pressed by several stiff contacts at once
+    dt_safety: float = _f("number", 0.5, doc="time step / critical time step [-]", gt=0.0, le=1.0)
     output_every: int = _f("int", 1000, doc="write cone and wall forces every this many steps [-]", ge=1)
     checkpoint_every: int = _f("int", 100_000, doc="a checkpoint <name>_checkpoint_<step>.h5 every this many "
                                "steps, in every stage; vcc run --resume continues from the newest [-]", ge=1)
@@ -716,7 +718,7 @@ velocity = "0.1 m/s"
 depth = "0.12 m"
 
 [run]
-dt_safety = 0.2
+dt_safety = 0.5            # the dt study (studies/dt_safety): qc within the noise of 0.1 up to 0.7
 output_every = 200
 checkpoint_every = 50000
 seed = 1
