@@ -247,7 +247,6 @@ class MPIDomain:
 
     def _send_to_owners(self, state, owner) -> None:
         """Every owned row to the rank ``owner`` names (all migrating fields), the kept ones first."""
-        n = state.n_local
         send = [None] * self.size
         for q in range(self.size):
             if q != self.rank:
@@ -259,16 +258,7 @@ class MPIDomain:
         stay = np.flatnonzero(owner == self.rank)
         state.permute_local(stay)
         state.n_local = len(stay)
-        arrivals = [p for p in recv if p is not None]
-        m = sum(len(p["gid"]) for p in arrivals)
-        state.reserve(state.n_local + m)
-        k = state.n_local
-        for p in arrivals:
-            c = len(p["gid"])
-            for name in state.migrate_fields:
-                getattr(state, name)[k:k + c] = p[name]
-            k += c
-        state.n_local = k
+        _append_rows(state, [p for p in recv if p is not None])
 
     # ------------------------------------------------------------------ migration
     def _migrate(self, state, history):
@@ -297,15 +287,7 @@ class MPIDomain:
         state.n_local = len(stay)
         arrivals = [p for p in recv if p is not None]
         if arrivals:
-            m = sum(len(p["gid"]) for p in arrivals)
-            state.reserve(state.n_local + m)
-            k = state.n_local
-            for p in arrivals:
-                c = len(p["gid"])
-                for name in state.migrate_fields:
-                    getattr(state, name)[k:k + c] = p[name]
-                k += c
-            state.n_local = k
+            _append_rows(state, arrivals)
             keys = np.concatenate([keys] + [p["keys"] for p in arrivals])
             ht = np.concatenate([ht] + [p["ht"] for p in arrivals])
             hr = np.concatenate([hr] + [p["hr"] for p in arrivals])
@@ -502,3 +484,16 @@ def measure_message_costs(comm=None, sizes=(9, 900, 9000, 36000), repeats: int =
     res = {"latency_s": float(max(alpha, 0.0)), "seconds_per_byte": float(beta), "allreduce_s": float(allreduce),
            "ranks": comm.size, "pingpong": [(int(b), float(s)) for b, s in rows]}
     return comm.bcast(res, root=0)
+
+
+def _append_rows(state, arrivals) -> None:
+    """Append the particles other ranks sent (dicts of the migrating fields) after the owned rows."""
+    m = sum(len(p["gid"]) for p in arrivals)
+    state.reserve(state.n_local + m)
+    k = state.n_local
+    for p in arrivals:
+        c = len(p["gid"])
+        for name in state.migrate_fields:
+            getattr(state, name)[k:k + c] = p[name]
+        k += c
+    state.n_local = k

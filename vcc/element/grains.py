@@ -12,6 +12,7 @@ from scaling import ticino_ts4
 from vcc.analysis.shape import MU_R_SINGLE_HIGH, MU_R_SINGLE_LOW, RollingFrictionLaw, expected_mu_r, rotation_preset
 from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance
 from vcc.element.spec import TriaxialSpec
+from vcc.lab.measure import max_overlap_ratio
 
 __all__ = ["Prepared", "mass_median_diameter"]
 
@@ -110,3 +111,24 @@ def _sum_ranks(domain, a: np.ndarray) -> np.ndarray:
     if domain.size == 1:
         return a.copy()
     return np.sum(domain.allgather(a), axis=0)
+
+
+def expand_radii(sim, radii: np.ndarray, shrink: float) -> None:
+    """Grow the grains of ``sim`` (put in at ``radii`` [m] x ``shrink``) back to ``radii``: radius expansion as
+    vcc.chamber.specimen.generate does it, fast while apart, by small steps once overlaps grow (at most 0.5 % of
+    a radius), then the exact final radii (by global id: radii[gid - 1])."""
+    total, grown, stalled = 1.0 / shrink, 1.0, 0
+    while grown < total * (1.0 - 1e-12):
+        room = 0.005 - max_overlap_ratio(sim)
+        if room <= 0.0 and stalled < 20:
+            stalled += 1
+            sim.run(50)
+            continue
+        stalled = 0
+        g = min(1.0 + max(0.5 * room, 1e-3), 1.03, total / grown)
+        sim.scale_radii(g)
+        grown *= g
+        sim.run(50)
+    s = sim.state
+    n = s.n_local
+    sim.scale_radii(radii[s.gid[:n] - 1] / s.radius[:n])

@@ -48,11 +48,11 @@ from vcc.engine.neighbor import pair_keys
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.io.checkpoint import rebuild_with_history
-from vcc.lab.measure import max_overlap_ratio
 from vcc.element.band import find_shear_band
 from vcc.element.kinematics import accumulate_rotation, compose_rotation, local_deviatoric_strain, rotation_angle
-from vcc.element.result import RECORD_COLUMNS, _HISTORY_NAMES, TriaxialResult
-from vcc.element.grains import Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks, mass_median_diameter
+from vcc.element.result import RECORD_COLUMNS, TriaxialResult, assemble_result
+from vcc.element.grains import (Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks, expand_radii,
+                                mass_median_diameter)
 from vcc.element.spec import TriaxialSpec
 
 __all__ = ["cell_stress", "CellServo", "prepare_periodic", "build_periodic", "run_periodic", "unbalanced_ratio_cell",
@@ -186,21 +186,8 @@ def prepare_periodic(spec: TriaxialSpec, domain=None, progress=None) -> Prepared
         domain.set_box(box)      # the domain images and wraps with the cell's box
     sim = Simulation(Particles(x=x, radius=radii * shrink, density=spec.density), model,
                      _settings(spec, dt, skin, "free"), box=box, domain=domain, verbose=False, failure_path=None)
-    total, grown, stalled = 1.0 / shrink, 1.0, 0
-    while grown < total * (1.0 - 1e-12):
-        room = 0.005 - max_overlap_ratio(sim)
-        if room <= 0.0 and stalled < 20:
-            stalled += 1
-            sim.run(50)
-            continue
-        stalled = 0
-        g = min(1.0 + max(0.5 * room, 1e-3), 1.03, total / grown)
-        sim.scale_radii(g)
-        grown *= g
-        sim.run(50)
+    expand_radii(sim, radii, shrink)
     s = sim.state
-    n = s.n_local
-    sim.scale_radii(radii[s.gid[:n] - 1] / s.radius[:n])
     p0 = spec.confining_stress
     d_mean = float(d.mean())
     max_rate = 1e-4 * d50 / dt / float(np.min(box.length))    # the walls' 1e-4 d50 per step, as a strain rate
@@ -359,22 +346,8 @@ def run_periodic(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepa
         band_kw.update(band_inclination_deg=band.inclination_deg, band_thickness_d50=band.thickness_d50,
                        band_contrast=band.contrast, band_rotation_in=float(rotation[band.in_band].mean()),
                        band_rotation_out=float(rotation[~band.in_band].mean()))
-    snaps = np.array(snaps)
-    rec["rotation_band"] = snaps[:, in_band].mean(axis=1) if in_band.any() else np.full(len(snaps), np.nan)
-    rec["rotation_outside"] = snaps[:, ~in_band].mean(axis=1) if (~in_band).any() else np.full(len(snaps), np.nan)
-    rec["rotation_mean"] = snaps.mean(axis=1)
-    arrays = {_HISTORY_NAMES.get(k, k): np.asarray(v, float) for k, v in rec.items()}
-    shear_i = arrays["inertial_number_history"][1:]
-    result = TriaxialResult(
-        spec=spec, **arrays,
-        inertial_number=float(np.nanmean(shear_i)) if len(shear_i) else float("nan"),
-        strain_rate=float(rate), d50=prep.d50, dt=float(dt), initial_porosity=float(arrays["porosity"][0]),
-        mean_rotation_band=float(rotation[in_band].mean()) if in_band.any() else float("nan"),
-        mean_rotation_outside=float(rotation[~in_band].mean()) if (~in_band).any() else float("nan"),
-        band_fraction=float(in_band.mean()), steps=steps, prep_steps=prep.steps,
-        seconds=time.perf_counter() - t0, label=spec.label, rotation=rotation, rotation_path=path,
-        deviatoric_strain=eq, in_band=in_band, mu_r=np.asarray(mu_r, float), x_start=x_start, x_end=x_end,
-        radius=prep.radius.copy(), **band_kw)
+    result = assemble_result(spec, rec, snaps, in_band, rotation, path, eq, mu_r, x_start, x_end, prep, rate, dt,
+                             steps, time.perf_counter() - t0, band_kw)
     # the lateral servo's largest relative error over the shearing, every step (checked by the tests)
     result.lateral_stress_error = float(max(lateral_errors)) if lateral_errors else float("nan")
     return result

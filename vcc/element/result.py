@@ -257,3 +257,26 @@ def _literal(text: str):
         return ast.literal_eval(v)
     except (ValueError, SyntaxError):
         return float(v) if v in ("nan", "inf", "-inf") else v
+
+
+def assemble_result(spec, rec: dict, snaps, in_band, rotation, path, eq, mu_r, x_start, x_end, prep, rate: float,
+                    dt: float, steps: int, seconds: float, band_kw: dict) -> TriaxialResult:
+    """The TriaxialResult of a shearing stage, rigid box or periodic cell: the recorded histories ``rec``, the
+    rotation snapshots (per record, per grain [rad]) split in and outside the band mask ``in_band``, and the
+    run's figures (strain rate [1/s], dt [s], steps, seconds [s]); band_kw: the shear-band fields."""
+    snaps = np.array(snaps)
+    rec["rotation_band"] = snaps[:, in_band].mean(axis=1) if in_band.any() else np.full(len(snaps), np.nan)
+    rec["rotation_outside"] = snaps[:, ~in_band].mean(axis=1) if (~in_band).any() else np.full(len(snaps), np.nan)
+    rec["rotation_mean"] = snaps.mean(axis=1)
+    arrays = {_HISTORY_NAMES.get(k, k): np.asarray(v, float) for k, v in rec.items()}
+    shear_i = arrays["inertial_number_history"][1:]
+    return TriaxialResult(
+        spec=spec, **arrays,
+        inertial_number=float(np.nanmean(shear_i)) if len(shear_i) else float("nan"),
+        strain_rate=float(rate), d50=prep.d50, dt=float(dt), initial_porosity=float(arrays["porosity"][0]),
+        mean_rotation_band=float(rotation[in_band].mean()) if in_band.any() else float("nan"),
+        mean_rotation_outside=float(rotation[~in_band].mean()) if (~in_band).any() else float("nan"),
+        band_fraction=float(in_band.mean()), steps=steps, prep_steps=prep.steps,
+        seconds=seconds, label=spec.label, rotation=rotation, rotation_path=path,
+        deviatoric_strain=eq, in_band=in_band, mu_r=np.asarray(mu_r, float), x_start=x_start, x_end=x_end,
+        radius=prep.radius.copy(), **band_kw)

@@ -59,7 +59,7 @@ from vcc.engine.simulation import RunSettings, Simulation
 from vcc.io.checkpoint import rebuild_with_history
 from vcc.element.band import find_shear_band
 from vcc.element.kinematics import accumulate_rotation, compose_rotation, local_deviatoric_strain, rotation_angle
-from vcc.element.result import RECORD_COLUMNS, _HISTORY_NAMES, TriaxialResult
+from vcc.element.result import RECORD_COLUMNS, TriaxialResult, assemble_result
 from vcc.element.periodic import run_periodic
 from vcc.element.grains import _rolling_friction, _sum_ranks
 from vcc.element.sample import (WALL_NAMES, Prepared, _attach_servos, _box_corners, _box_walls, _contact, box_strains,
@@ -178,21 +178,5 @@ def run_triaxial(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepa
         band_kw.update(band_inclination_deg=band.inclination_deg, band_thickness_d50=band.thickness_d50,
                        band_contrast=band.contrast, band_rotation_in=float(rotation[band.in_band].mean()),
                        band_rotation_out=float(rotation[~band.in_band].mean()))
-    snaps = np.array(snaps)
-    band_hist = snaps[:, in_band].mean(axis=1) if in_band.any() else np.full(len(snaps), np.nan)
-    out_hist = snaps[:, ~in_band].mean(axis=1) if (~in_band).any() else np.full(len(snaps), np.nan)
-    rec["rotation_band"] = band_hist
-    rec["rotation_outside"] = out_hist
-    rec["rotation_mean"] = snaps.mean(axis=1)
-    arrays = {_HISTORY_NAMES.get(k, k): np.asarray(v, float) for k, v in rec.items()}
-    shear_i = arrays["inertial_number_history"][1:]
-    return TriaxialResult(
-        spec=spec, **arrays,
-        inertial_number=float(np.nanmean(shear_i)) if len(shear_i) else float("nan"),
-        strain_rate=float(rate), d50=prep.d50, dt=float(dt), initial_porosity=float(arrays["porosity"][0]),
-        mean_rotation_band=float(rotation[in_band].mean()) if in_band.any() else float("nan"),
-        mean_rotation_outside=float(rotation[~in_band].mean()) if (~in_band).any() else float("nan"),
-        band_fraction=float(in_band.mean()), steps=steps, prep_steps=prep.steps,
-        seconds=time.perf_counter() - t0, label=spec.label, rotation=rotation, rotation_path=path,
-        deviatoric_strain=eq, in_band=in_band, mu_r=np.asarray(mu_r, float), x_start=x_start, x_end=x_end,
-        radius=prep.radius.copy(), **band_kw)
+    return assemble_result(spec, rec, snaps, in_band, rotation, path, eq, mu_r, x_start, x_end, prep, rate, dt, steps,
+                           time.perf_counter() - t0, band_kw)

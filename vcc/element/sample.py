@@ -11,9 +11,9 @@ from vcc.engine.neighbor import pair_keys
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.walls import PlaneWall
-from vcc.lab.measure import max_overlap_ratio, unbalanced_ratio
+from vcc.lab.measure import unbalanced_ratio
 from vcc.lab.servo import StressServo
-from vcc.element.grains import (Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks,  # noqa: F401
+from vcc.element.grains import (Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks, expand_radii,  # noqa: F401
                                  mass_median_diameter)
 from vcc.element.periodic import prepare_periodic
 from vcc.element.spec import TriaxialSpec
@@ -136,22 +136,8 @@ def prepare(spec: TriaxialSpec, domain=None, progress=None, use_cache: bool = Tr
     walls = _box_walls(lo, hi, spec.wall_friction)
     sim = Simulation(Particles(x=x, radius=radii * shrink, density=spec.density), model, settings, walls=walls,
                      domain=domain, verbose=False, failure_path=None)
-    # radius expansion (as vcc.chamber.specimen.generate): fast while apart, by small steps once overlaps grow
-    total, grown, stalled = 1.0 / shrink, 1.0, 0
-    while grown < total * (1.0 - 1e-12):
-        room = 0.005 - max_overlap_ratio(sim)
-        if room <= 0.0 and stalled < 20:
-            stalled += 1
-            sim.run(50)
-            continue
-        stalled = 0
-        g = min(1.0 + max(0.5 * room, 1e-3), 1.03, total / grown)
-        sim.scale_radii(g)
-        grown *= g
-        sim.run(50)
+    expand_radii(sim, radii, shrink)
     s = sim.state
-    n = s.n_local
-    sim.scale_radii(radii[s.gid[:n] - 1] / s.radius[:n])       # exact final radii
     # isotropic compression by six servos with the preparation friction
     max_speed = 1e-4 * d50 / dt                                # 1e-4 d50 per step [m/s]
     servos = _attach_servos(walls, WALL_NAMES, spec.confining_stress, max_speed, spec.servo_gain)
