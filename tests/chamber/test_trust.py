@@ -97,7 +97,8 @@ def test_1_a_full_disk_at_a_checkpoint_names_the_file_and_the_free_space_and_kee
 
     def full(*a, **k):
         raise OSError(errno.ENOSPC, "No space left on device")
-    monkeypatch.setattr(ckmod, "_write_tmp", full)
+    # the disk fills while rank 0 writes a chunk into the temporary file (the streaming writer of #16)
+    monkeypatch.setattr(ckmod._Writer, "add", full)
     with pytest.raises(OSError) as err:
         ckmod.write_checkpoint(sim, good)
     msg = str(err.value)
