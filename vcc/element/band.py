@@ -48,6 +48,15 @@ class ShearBand:
     lattice_index: tuple | None = None                # (h, k, l) of the periodic cell's band plane
     in_band: np.ndarray = field(default=None, repr=False, compare=False)  # per grain (all False: no band)
 
+    def result_fields(self, rotation) -> dict:
+        """The TriaxialResult's band fields; rotations [rad] inside/outside only when a band was found."""
+        out = {"band_found": self.found}
+        if self.found:
+            out.update(band_inclination_deg=self.inclination_deg, band_thickness_d50=self.thickness_d50,
+                       band_contrast=self.contrast, band_rotation_in=float(rotation[self.in_band].mean()),
+                       band_rotation_out=float(rotation[~self.in_band].mean()))
+        return out
+
     def describe(self) -> str:
         if not self.found:
             return (f"no shear band (diffuse strain: best slab profile explains {100 * self.explained:.0f} % of the "

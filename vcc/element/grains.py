@@ -132,3 +132,22 @@ def expand_radii(sim, radii: np.ndarray, shrink: float) -> None:
     s = sim.state
     n = s.n_local
     sim.scale_radii(radii[s.gid[:n] - 1] / s.radius[:n])
+
+
+def sample_grains(spec: TriaxialSpec):
+    """What both preparations (rigid box, periodic cell) start from, drawn from ``spec.seed``: diameters d [m],
+    radii [m], the mass-median diameter d50 [m], the shrunk lattice (x [m], shrink [-], lo, hi [m]), the
+    preparation contact model (prep_friction, no rolling), the time step dt [s] = dt_safety x its critical step
+    on the lightest grain, and the skin [m] (0.2 x the smallest radius)."""
+    rng = np.random.default_rng(spec.seed)
+    d = _diameters(spec, rng)
+    radii = 0.5 * d
+    d50 = mass_median_diameter(d)
+    x, shrink, lo, hi = _lattice(spec, radii, rng)
+    model = _contact(spec, spec.prep_friction, rolling=False)
+    m = 4.0 / 3.0 * math.pi * radii**3 * spec.density * spec.density_scale
+    r_min, r_max = float(radii.min()), float(radii.max())
+    i_min = float((0.4 * m * radii**2).min())
+    dt = spec.dt_safety * model.critical_time_step(float(m.min()), r_min, r_max, i_min,
+                                                   spec.density * spec.density_scale)
+    return d, radii, d50, (x, shrink, lo, hi), model, dt, 0.2 * r_min

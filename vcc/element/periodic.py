@@ -51,8 +51,7 @@ from vcc.io.checkpoint import rebuild_with_history
 from vcc.element.band import find_shear_band
 from vcc.element.kinematics import accumulate_rotation, compose_rotation, local_deviatoric_strain, rotation_angle
 from vcc.element.result import RECORD_COLUMNS, TriaxialResult, assemble_result
-from vcc.element.grains import (Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks, expand_radii,
-                                mass_median_diameter)
+from vcc.element.grains import Prepared, _contact, _rolling_friction, _sum_ranks, expand_radii, sample_grains
 from vcc.element.spec import TriaxialSpec
 
 __all__ = ["cell_stress", "CellServo", "prepare_periodic", "build_periodic", "run_periodic", "unbalanced_ratio_cell",
@@ -169,18 +168,7 @@ def prepare_periodic(spec: TriaxialSpec, domain=None, progress=None) -> Prepared
     normal stress is within ``stress_tolerance`` of p0 and the unbalanced ratio is below its limit (three
     checks in a row, 500 steps apart)."""
     t0 = time.perf_counter()
-    rng = np.random.default_rng(spec.seed)
-    d = _diameters(spec, rng)
-    radii = 0.5 * d
-    d50 = mass_median_diameter(d)
-    x, shrink, lo, hi = _lattice(spec, radii, rng)
-    model = _contact(spec, spec.prep_friction, rolling=False)
-    m = 4.0 / 3.0 * math.pi * radii**3 * spec.density * spec.density_scale
-    r_min = float(radii.min())
-    i_min = float((0.4 * m * radii**2).min())
-    dt = spec.dt_safety * model.critical_time_step(float(m.min()), r_min, float(radii.max()), i_min,
-                                                   spec.density * spec.density_scale)
-    skin = 0.2 * r_min
+    d, radii, d50, (x, shrink, lo, hi), model, dt, skin = sample_grains(spec)
     box = Box(tuple(lo), tuple(hi), (True, True, True))
     if domain is not None:
         domain.set_box(box)      # the domain images and wraps with the cell's box
@@ -341,11 +329,7 @@ def run_periodic(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepa
     eq, _ = local_deviatoric_strain(x_start, x_end, spec.strain_radius * prep.d50)
     in_band = np.nan_to_num(eq, nan=0.0) > spec.band_threshold
     band = find_shear_band(x_start, eq, prep.d50, lengths=l0)
-    band_kw = {"band_found": band.found}
-    if band.found:
-        band_kw.update(band_inclination_deg=band.inclination_deg, band_thickness_d50=band.thickness_d50,
-                       band_contrast=band.contrast, band_rotation_in=float(rotation[band.in_band].mean()),
-                       band_rotation_out=float(rotation[~band.in_band].mean()))
+    band_kw = band.result_fields(rotation)
     result = assemble_result(spec, rec, snaps, in_band, rotation, path, eq, mu_r, x_start, x_end, prep, rate, dt,
                              steps, time.perf_counter() - t0, band_kw)
     # the lateral servo's largest relative error over the shearing, every step (checked by the tests)

@@ -173,10 +173,6 @@ def run_triaxial(spec: TriaxialSpec, domain=None, progress=None, prepared: Prepa
     eq, _ = local_deviatoric_strain(x_start, x_end, spec.strain_radius * prep.d50)
     in_band = np.nan_to_num(eq, nan=0.0) > spec.band_threshold
     band = find_shear_band(x_start, eq, prep.d50, lengths=None)
-    band_kw = {"band_found": band.found}
-    if band.found:
-        band_kw.update(band_inclination_deg=band.inclination_deg, band_thickness_d50=band.thickness_d50,
-                       band_contrast=band.contrast, band_rotation_in=float(rotation[band.in_band].mean()),
-                       band_rotation_out=float(rotation[~band.in_band].mean()))
+    band_kw = band.result_fields(rotation)
     return assemble_result(spec, rec, snaps, in_band, rotation, path, eq, mu_r, x_start, x_end, prep, rate, dt, steps,
                            time.perf_counter() - t0, band_kw)

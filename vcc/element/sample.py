@@ -13,7 +13,8 @@ from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.walls import PlaneWall
 from vcc.lab.measure import unbalanced_ratio
 from vcc.lab.servo import StressServo
-from vcc.element.grains import (Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks, expand_radii,  # noqa: F401
+from vcc.element.grains import (Prepared, _contact, _diameters, _lattice, _rolling_friction, _sum_ranks,  # noqa: F401
+                                 expand_radii, sample_grains,
                                  mass_median_diameter)
 from vcc.element.periodic import prepare_periodic
 from vcc.element.spec import TriaxialSpec
@@ -119,18 +120,7 @@ def prepare(spec: TriaxialSpec, domain=None, progress=None, use_cache: bool = Tr
             _remember(key, prep)
         return prep
     t0 = time.perf_counter()
-    rng = np.random.default_rng(spec.seed)
-    d = _diameters(spec, rng)
-    radii = 0.5 * d
-    d50 = mass_median_diameter(d)
-    x, shrink, lo, hi = _lattice(spec, radii, rng)
-    model = _contact(spec, spec.prep_friction, rolling=False)
-    m = 4.0 / 3.0 * math.pi * radii**3 * spec.density * spec.density_scale
-    r_min, r_max = float(radii.min()), float(radii.max())
-    i_min = float((0.4 * m * radii**2).min())
-    dt = spec.dt_safety * model.critical_time_step(float(m.min()), r_min, r_max, i_min,
-                                                   spec.density * spec.density_scale)
-    skin = 0.2 * r_min
+    d, radii, d50, (x, shrink, lo, hi), model, dt, skin = sample_grains(spec)
     settings = RunSettings(dt=dt, rotation="free", local_damping=spec.local_damping, skin=skin,
                            density_scale=spec.density_scale)
     walls = _box_walls(lo, hi, spec.wall_friction)
