@@ -189,6 +189,8 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
                     "checkpoint": report["checkpoint"], "errors": list(report.get("errors", []))}
         _save_partial(sim, partial.format("consolidated"), _snapshot(sim), None)
     holder["sim"] = sim
+    # the steps this process runs from here (a resumed penetration: since its checkpoint)
+    step_start = sim.step_count
     errors = list(report.get("errors", []))
     lead = sim.domain.rank == 0
     t_cons = time.perf_counter() - t0
@@ -249,7 +251,8 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
     except ValueError as exc:
         steady = {"error": str(exc)}
     corr = correlation_for(job, rep)
-    timing = _timing(report, sim, pr, time.perf_counter() - t0, resumed=stage == "penetrate")
+    timing = _timing(report, sim, pr, time.perf_counter() - t0, resumed=stage == "penetrate",
+                     steps_here=sim.step_count - step_start)
     interrupted = bool(pr.interrupted)
     depth_reached = float(s["depth"][-1]) if len(s["depth"]) else 0.0
     summary = {"job": job.name, "ranks": sim.domain.size, "particles": sim.n_global, "dt": sim.dt,
@@ -304,19 +307,24 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
     return summary
 
 
-def _timing(report: dict, sim, pr, total: float, resumed: bool = False) -> dict:
+def _timing(report: dict, sim, pr, total: float, resumed: bool = False, steps_here: int | None = None) -> dict:
     """The run's own timing: wall seconds per stage (this process; after a resume, since the resume), the
-    generation's share of the whole, the penetration's particle-steps per second per rank and its phases."""
+    generation's share of the whole (NaN after a resume into the penetration: generation ran in another
+    process), the penetration's particle-steps per second per rank over the steps this process ran, and its
+    phases."""
     stages = dict(report.get("stage_seconds", {}))
     stages["penetration"] = float(pr.seconds)
     # the simulation's phase timers run from its start (or restart): what the penetration added to them
     before = {} if resumed else report.get("phase_seconds", {})
     phases = {k: float(v) - float(before.get(k, 0.0)) for k, v in sim.phase_seconds.items()}
-    rate = sim.n_global * pr.steps / pr.seconds / sim.domain.size if pr.seconds > 0 else float("nan")
+    here = pr.steps if steps_here is None or not resumed else steps_here
+    rate = sim.n_global * here / pr.seconds / sim.domain.size if pr.seconds > 0 else float("nan")
     out = {"generation_seconds": stages.get("generation", 0.0), "consolidation_seconds": stages.get("consolidation", 0.0),
            "penetration_seconds": stages["penetration"], "total_seconds": float(total),
-           "generation_share": stages.get("generation", 0.0) / total if total > 0 else float("nan"),
-           "penetration_steps": int(pr.steps), "penetration_rate_per_rank": rate}
+           "generation_share": (stages.get("generation", 0.0) / total if total > 0 and not resumed
+                                else float("nan")),
+           "penetration_steps": int(pr.steps), "penetration_steps_this_process": int(here),
+           "resumed_in_penetration": bool(resumed), "penetration_rate_per_rank": rate}
     if phases and pr.seconds > 0:
         out["penetration_phase_fraction"] = {k: v / pr.seconds for k, v in phases.items()}
     return out
