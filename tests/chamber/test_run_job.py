@@ -190,3 +190,18 @@ def test_a_run_killed_mid_penetration_resumes_on_two_ranks_with_the_same_bits(se
         for name in a["penetration/series"]:
             np.testing.assert_array_equal(a["penetration/series"][name][()], b["penetration/series"][name][()],
                                           err_msg=name)
+
+
+def test_a_checkpoint_from_before_a_new_series_column_resumes_with_nan_for_its_rows():
+    """A penetration checkpoint written before the energy ledger's columns existed (the 360° full-size case
+    of 2026-12-22 failed to resume with KeyError 'cone_work'): the missing columns get NaN for the rows it
+    recorded, every column is as long as ``step``, and the recorded values are kept."""
+    from vcc.chamber.penetrate import SERIES_UNITS, resumed_rows
+    saved = {k: [1.0, 2.0, 3.0] for k in SERIES_UNITS if k not in ("cone_work", "energy_residual")}
+    assert len(saved) < len(SERIES_UNITS)
+    rows = resumed_rows(saved)
+    assert set(rows) == set(SERIES_UNITS)
+    assert all(len(v) == 3 for v in rows.values())
+    assert all(np.isnan(rows["cone_work"])) and rows["step"] == [1.0, 2.0, 3.0]
+    rows["step"].append(4.0)            # lists the run appends to, not the checkpoint's arrays
+    assert saved["step"] == [1.0, 2.0, 3.0]

@@ -129,6 +129,17 @@ class _Accumulator:
         return {k: v / max(self.n, 1) for k, v in self.sums.items()}
 
 
+def resumed_rows(saved: dict) -> dict:
+    """The penetration series rows of a checkpoint, as lists, with every column of SERIES_UNITS: a column
+    added to vcc after the checkpoint was written (the energy ledger's, 2026-12-22) is NaN for the rows
+    recorded before it, so every column stays as long as ``step``."""
+    rows = {key: list(v) for key, v in saved.items()}
+    done = len(rows.get("step", ()))
+    for key in SERIES_UNITS:
+        rows.setdefault(key, [float("nan")] * done)
+    return rows
+
+
 def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = FULL_CIRCLE, output_every: int = 200,
               field_depths=(), fields_fn=None, progress=None, stop=None, d50_near: float | None = None,
               mean_stress: float | None = None, density: float | None = None,
@@ -195,7 +206,7 @@ def penetrate(sim, pen: Penetrometer, depth: float, *, sector: float = FULL_CIRC
     k = 0
     if resume is not None:
         k, step0 = int(resume["k"]), int(resume["step0"])
-        rows = {key: list(v) for key, v in resume["rows"].items()}
+        rows = resumed_rows(resume["rows"])
         stresses = {key: list(v) for key, v in resume["stresses"].items()}
         acc.n, acc.sums = int(resume["acc_n"]), dict(resume["acc_sums"])
         pending = list(resume["pending"])
