@@ -333,6 +333,10 @@ def test_warnings_for_legal_but_unlike_the_lab():
     job = C.loads_job(with_line("zones", "factors = [40, 50, 90]"))
     assert any("grains touch the cone tip" in w for w in job.report.warnings)
     assert C.loads_job(MINIMAL).report.warnings == ()
+    # a sector: its rigid symmetry planes' loose corner lies on the cone's path (studies/sector_check)
+    for deg in (90, 180):
+        job = C.loads_job(with_line("chamber", f'sector = "{deg} deg"'))
+        assert any(f"chamber.sector = {deg} deg" in w and "biased low" in w for w in job.report.warnings)
 
 
 def test_dataclasses_check_their_fields():

@@ -583,7 +583,15 @@ class Job:
                        f"largest grain of the outer zone ({dmax_out:.4g} m): at most "
                        f"{int(self.chamber.height // dmax_out)} rings for chamber.height = {self.chamber.height:g} m")
         # sectors: the zones must hold at least a grain across the sector's narrowest annulus arc (always true
-        # for 90 deg and more when the radial check passes), nothing to add.
+        # for 90 deg and more when the radial check passes). Their rigid symmetry planes meet on the cone's
+        # axis and leave a loose corner along the cone's path (studies/sector_check/full_size_plane_layer):
+        # said before anyone compares a sector's qc with a chamber's
+        if self.chamber.sector < 2.0 * math.pi * (1.0 - 1e-9):
+            warnings.append(f"chamber.sector = {math.degrees(self.chamber.sector):g} deg: the symmetry planes are "
+                            "rigid frictionless walls; where they meet on the cone's axis the packing is loose "
+                            "(full-size 90 deg specimen: n 0.54 / 0.45 / 0.42 within 10 / 20 / 30 mm of the axis "
+                            "against 0.37-0.39 in the 360 deg chamber), on the cone's path: qc is biased low "
+                            "(small chamber: -14 %), use '360 deg' for results compared with the lab")
         # penetration depth
         if not self.cone.depth < self.chamber.height:
             raise _bad("cone.depth", format_quantity(self.cone.depth, "length"),
