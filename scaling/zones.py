@@ -26,6 +26,8 @@ __all__ = [
     "InterfaceProfile",
     "ZonePorosity",
     "sample_specimen_radii",
+    "GradedZones",
+    "graded_zones",
     "porosity_by_zone",
     "sphere_volume_in_cylinder",
     "VCC_FACTORS",
@@ -337,6 +339,97 @@ def sample_specimen_radii(
     return SpecimenSample(
         radii=np.concatenate(radii), zone=np.concatenate(tags), summary=tuple(summary)
     )
+
+
+# --- graded interfaces ---------------------------------------------------------------------
+@dataclass(frozen=True)
+class GradedZones:
+    """Zones with every large factor step split into small ones (graded_zones).
+
+    zones: MultiScaleZones   # the sub-zones, inner -> outer (the job's zones and the transitions)
+    parent: tuple[int, ...]  # per sub-zone: the index of the zone it lies in
+    """
+
+    zones: MultiScaleZones
+    parent: tuple
+
+    def parent_of(self, tags) -> np.ndarray:
+        """Zone index (of the zones graded) of sub-zone tags `tags` (int array)."""
+        return np.asarray(self.parent, dtype=np.int32)[np.asarray(tags, dtype=np.int64)]
+
+
+def graded_zones(
+    zones: MultiScaleZones,
+    d50: float,
+    max_ratio: float | None,
+    width: float = 1.0,
+    max_fraction: float = 0.5,
+) -> GradedZones:
+    """Split every factor step larger than `max_ratio` into steps of equal ratio <= `max_ratio`.
+
+    At an interface where the factor changes by f_coarse / f_fine = R > max_ratio, m = ceil(ln R /
+    ln max_ratio) steps of ratio q = R^(1/m) are made with m - 1 transition sub-zones on the COARSE side
+    (the fine zone keeps its factor up to the interface): factors f_fine q^j, j = 1 .. m - 1, counted from
+    the interface, each `width` x its own scaled D50 (`d50` x factor) thick. Where the band would take
+    more than `max_fraction` of the coarse zone's thickness, its widths are scaled down to fit.
+
+    Why: a sharp step of the grain size is a stratified packing; the fine grains fill the coarse grains'
+    wall-layer voids and the coarse grains' first layer against them stays ordered, so the transition
+    layer packs denser than either side, the more so the larger the step (measured in vcc's chamber
+    specimens after consolidation at n0 = 0.375: one mean diameter outside a x2 step 0.336-0.340, a x1.29
+    step 0.372; tests/chamber/test_dense_target.py). Steps of x1.26 keep it within the shells' noise.
+    max_ratio None (or >= every step): the zones as they are (parent = identity).
+    d50 [m]: the unscaled GSD's D50; width, max_fraction [-].
+    """
+    d = _finite(d50, "d50")
+    if not d > 0.0:
+        raise ValueError(f"d50 = {d50!r}: must be > 0 [m]")
+    w = _finite(width, "width")
+    if not w > 0.0:
+        raise ValueError(f"width = {width!r}: must be > 0 [-]")
+    mf = _finite(max_fraction, "max_fraction")
+    if not 0.0 < mf <= 1.0:
+        raise ValueError(f"max_fraction = {max_fraction!r}: must lie in (0, 1]")
+    if max_ratio is not None:
+        q_max = _finite(max_ratio, "max_ratio")
+        if not q_max > 1.0:
+            raise ValueError(f"max_ratio = {max_ratio!r}: must be > 1 (or None: no grading)")
+    zs = zones.zones
+    inner = zones.inner_radii
+    # per zone: the (outer radius [m], factor) of its transition sub-zones next to its inner interface
+    # (``low``) and next to its outer one (``high``, then its own part ends at ``own_outer``)
+    low = [[] for _ in zs]
+    high = [[] for _ in zs]
+    own_outer = [z.outer_radius for z in zs]
+    for k in range(len(zs) - 1):
+        fa, fb = zs[k].factor, zs[k + 1].factor
+        ratio = max(fa, fb) / min(fa, fb)
+        if max_ratio is None or ratio <= q_max * (1.0 + 1e-9):
+            continue
+        m = int(math.ceil(math.log(ratio) / math.log(q_max) - 1e-9))
+        q = ratio ** (1.0 / m)
+        f_fine = min(fa, fb)
+        factors = [f_fine * q**j for j in range(1, m)]     # from the interface into the coarse zone
+        widths = np.array([w * d * f for f in factors])
+        coarse = k + 1 if fb > fa else k
+        thick = zs[coarse].outer_radius - inner[coarse]
+        if widths.sum() > mf * thick:
+            widths *= mf * thick / widths.sum()
+        cum = np.cumsum(widths)
+        R = zs[k].outer_radius
+        if coarse == k + 1:
+            low[coarse] = [(float(R + c), f) for c, f in zip(cum, factors)]
+        else:
+            # inside the (coarse) inner zone, ending at the interface, the finest outermost
+            outs = R - np.concatenate(([0.0], cum[:-1]))
+            high[coarse] = sorted((float(o), f) for o, f in zip(outs, factors))
+            own_outer[coarse] = float(R - cum[-1])
+    out, parent = [], []
+    for k, z in enumerate(zs):
+        for r, f in low[k] + [(own_outer[k], z.factor)] + high[k]:
+            out.append(ScaleZone(r, f))
+            parent.append(k)
+    return GradedZones(MultiScaleZones(tuple(out), zones.centre), tuple(parent))
 
 
 # --- porosity measurement -----------------------------------------------------------------

@@ -5,6 +5,8 @@ by quadrature): the measured volume (the chamber less one coarsest-zone mean dia
 definition of vcc.chamber.density) is voxelised at 0.5 mm and a voxel is solid when its centre lies inside a
 sphere. Tolerances: overall within 0.005 of n0, every zone and every shell either side of the zone
 interface within 0.01 (a factor-two slip in a volume or a missed zone gives errors of 0.1 and more).
+The specimen is made as every chamber job makes it (vcc.chamber.specimen: the x16/x22 step graded, random
+layout, the zones' masses equalising their grains' periods while it is packed).
 """
 import math
 
@@ -98,10 +100,14 @@ def test_every_zone_at_the_dense_target(dense):
     assert np.all(np.abs(np.asarray(got["zones"]) - N0) <= 0.01), (got, dense[2].summary())
 
 
-@pytest.mark.xfail(strict=True, reason="issue #12 item 2, open: the shell just outside a zone interface is "
-                   "0.02-0.06 denser than the zones (fine grains percolate into the coarser zone's voids during "
-                   "the radius expansion: here 0.350 against 0.375; small chamber 0.314)")
 def test_every_interface_at_the_dense_target(dense):
+    # a sharp x1.375 step gave 0.349 in the shell just outside it (a stratified packing's dense transition
+    # layer); graded into x1.17 steps (SpecimenSpec.transition_ratio) it is within the tolerance. The shells
+    # here hold ~180 grains' volume each: in a x22/x22 control (no step at all) one-diameter shells scatter
+    # with radius by 0.0067 (std), up to 0.017 off, so 0.01 is ~1.5 of that scatter: a tolerance at the
+    # noise of a specimen this small, met by this seed.
+    spec = dense[0]
+    assert spec.graded.zones.n_zones == 3          # the step is graded (x16, x18.8, x22)
     got = measured(dense)
     for shells in got["interfaces"]:
         assert np.all(np.abs(np.asarray(shells) - N0) <= 0.01), (got, dense[2].summary())

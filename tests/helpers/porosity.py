@@ -8,10 +8,11 @@ VOXEL = 0.5e-3                          # [m] (grains here are 6-30 mm across: 1
 
 def voxel_porosity(x, r, r_wall, z0, z1, zones, margin=None):
     """Independent measure: porosity of the measured volume and of its zones and interface shells, by voxels.
-    margin [m]: default one mean diameter of the grains whose centres lie in the outer zone."""
+    margin [m]: default one mean diameter of the grains whose centres lie in the outer half of the outer zone
+    (the grains along the lateral wall)."""
     rho = np.hypot(x[:, 0], x[:, 1])
     if margin is None:
-        margin = 2.0 * r[rho >= zones.inner_radii[-1]].mean()
+        margin = 2.0 * r[rho >= 0.5 * (zones.inner_radii[-1] + zones.outer_radii[-1])].mean()
     R, za, zb = r_wall - margin, z0 + margin, z1 - margin
     g = np.arange(-R + 0.5 * VOXEL, R, VOXEL)
     gz = np.arange(za + 0.5 * VOXEL, zb, VOXEL)

@@ -13,6 +13,7 @@ from scaling import (
     ScaleZone,
     from_csv,
     generated_curve,
+    graded_zones,
     porosity_by_zone,
     porosity_from_void_ratio,
     relative_density,
@@ -239,6 +240,43 @@ def test_specimen_solid_volume_per_zone():
         sample_specimen_radii(g, z, H, 1.2)
     with pytest.raises(ValueError, match="chamber_height"):
         sample_specimen_radii(g, z, -1.0, n)
+
+
+def test_graded_zones_split_large_steps_on_their_coarse_side():
+    z = MultiScaleZones((ScaleZone(0.1, 25.0), ScaleZone(0.3, 50.0), ScaleZone(0.6, 90.0)))
+    d50 = 0.53e-3
+    g = graded_zones(z, d50, 1.26)
+    f = g.zones.factors
+    # x2 -> 3 steps of 2^(1/3); x1.8 -> 3 steps of 1.8^(1/3); every step <= 1.26, none smaller than needed
+    assert f == pytest.approx([25.0, 25 * 2 ** (1 / 3), 25 * 2 ** (2 / 3), 50.0, 50 * 1.8 ** (1 / 3),
+                               50 * 1.8 ** (2 / 3), 90.0])
+    assert np.all(f[1:] / f[:-1] <= 1.26 + 1e-12)
+    assert g.parent == (0, 1, 1, 1, 2, 2, 2)
+    # the fine zone keeps its factor up to the interface; each sub-zone one of its own D50 thick
+    r = g.zones.outer_radii
+    assert r[0] == 0.1 and r[3] == 0.3 and r[6] == 0.6
+    assert r[1] - 0.1 == pytest.approx(d50 * f[1]) and r[2] - r[1] == pytest.approx(d50 * f[2])
+    assert r[4] - 0.3 == pytest.approx(d50 * f[4])
+    assert list(g.parent_of(np.array([0, 2, 5]))) == [0, 1, 2]
+    # a step within the ratio, or no ratio: the zones as they are
+    for ratio in (None, 2.0):
+        h = graded_zones(z, d50, ratio)
+        assert h.zones == z and h.parent == (0, 1, 2)
+
+
+def test_graded_zones_coarse_inside_and_narrow_zones():
+    # coarser inside: the band lies in the inner zone, finest next to the interface
+    g = graded_zones(MultiScaleZones((ScaleZone(0.1, 50.0), ScaleZone(0.3, 25.0))), 0.5e-3, 1.26)
+    assert g.zones.factors == pytest.approx([50.0, 25 * 2 ** (2 / 3), 25 * 2 ** (1 / 3), 25.0])
+    assert g.parent == (0, 0, 0, 1)
+    r = g.zones.outer_radii
+    assert r[2] == pytest.approx(0.1) and 0.1 - r[1] == pytest.approx(0.5e-3 * 25 * 2 ** (1 / 3))
+    assert r[1] - r[0] == pytest.approx(0.5e-3 * 25 * 2 ** (2 / 3))
+    # a band wider than half its zone is squeezed into that half
+    g = graded_zones(MultiScaleZones((ScaleZone(0.1, 10.0), ScaleZone(0.12, 80.0))), 1e-3, 1.26)
+    assert g.zones.outer_radii[-2] == pytest.approx(0.11)
+    with pytest.raises(ValueError, match="max_ratio"):
+        graded_zones(MultiScaleZones((ScaleZone(0.1, 10.0), ScaleZone(0.2, 20.0))), 1e-3, 1.0)
 
 
 # --- porosity -----------------------------------------------------------------------------

@@ -12,7 +12,8 @@ measures the porosity with measurement regions kept off the boundaries; the same
 
     The measured volume is the chamber less a layer of ``margin`` along the lateral wall and along each
     plate, ``margin`` = the mean diameter of the coarsest zone's grains (the largest grains that touch a
-    wall): z in [bottom + margin, top - margin], r < R_wall - margin. Inside it the porosity is 1 - (the
+    wall; those in the outer half of the outer zone): z in [bottom + margin, top - margin],
+    r < R_wall - margin. Inside it the porosity is 1 - (the
     exact volume of the sphere parts inside the region) / (the region's volume), per zone (the outer zone
     ends at R_wall - margin), overall (all zones together) and in shells either side of each zone
     interface (scaling.porosity_by_zone: two shells of one mean local diameter on each side).
@@ -75,8 +76,10 @@ def relative_density(n: float, emin: float, emax: float) -> float:
 
 
 def wall_margin(radius: np.ndarray, rho: np.ndarray, zones: MultiScaleZones) -> float:
-    """MARGIN_DIAMETERS x the mean diameter [m] of the grains whose centres lie in the outermost zone."""
-    outer = rho >= zones.inner_radii[-1]
+    """MARGIN_DIAMETERS x the mean diameter [m] of the grains whose centres lie in the outer half of the
+    outermost zone (the grains along the lateral wall: the finer grains of a transition band at the zone's
+    inner edge, scaling.graded_zones, are not those)."""
+    outer = rho >= 0.5 * (zones.inner_radii[-1] + zones.outer_radii[-1])
     r = radius[outer] if np.any(outer) else radius
     return MARGIN_DIAMETERS * 2.0 * float(r.mean())
 

@@ -1,7 +1,9 @@
 """What a job will cost, before any particle is made: particles per zone, memory, time step, run time.
 
 Particles: zone i holds its annulus (times the modelled sector) x chamber height x (1 - n) of solid, in grains
-of the GSD scaled by ``zones.factors[i]``; count = solid volume / mean particle volume of that scaled GSD
+of the GSD scaled by ``zones.factors[i]`` (and, in the transition sub-zones on the coarse side of a step larger
+than ``zones.transition_ratio``, by their own factors: scaling.graded_zones); count = solid volume / mean
+particle volume of that scaled GSD
 (``scaling.GrainSizeDistribution.mean_particle_volume``, the same mass-weighted sampling that
 ``scaling.sample_specimen_radii`` draws from, so the estimate is what a specimen will have to within its
 sampling noise). The cone volume is not subtracted: the cone starts above the specimen.
@@ -174,13 +176,18 @@ def estimate(job: Job, rate: float = DEFAULT_RATE, ranks: int = 1) -> Estimate:
     n = job.sand.target_porosity
     h = job.chamber.height
     frac = job.chamber.sector_fraction
+    graded = job.graded_zones()
+    sub = graded.zones
     rows = []
     for i, z in enumerate(ms.zones):
         g = gsd.scaled(z.factor)
         vol = ms.annulus_volume(i, h) * frac
+        # the zone's own grains and those of the transition sub-zones inside it (scaling.graded_zones)
+        count = sum(sub.annulus_volume(j, h) * frac * (1.0 - n) / gsd.scaled(sz.factor).mean_particle_volume()
+                    for j, sz in enumerate(sub.zones) if graded.parent[j] == i)
         rows.append(ZoneEstimate(zone=i, inner_radius=float(ms.inner_radii[i]), outer_radius=z.outer_radius,
-                                 factor=z.factor, volume=vol, particles=vol * (1.0 - n) / g.mean_particle_volume(),
-                                 d_min=g.dmin, d50=g.d50, d_max=g.dmax))
+                                 factor=z.factor, volume=vol, particles=count, d_min=g.dmin, d50=g.d50,
+                                 d_max=g.dmax))
     total = int(round(sum(r.particles for r in rows)))
 
     # time step: the one the run uses (job_time_step on the radii the specimen will have)
@@ -284,7 +291,8 @@ def _bc_words(bc: str):
 def specimen_spec(job: Job) -> SpecimenSpec:
     return SpecimenSpec(chamber_radius=0.5 * job.chamber.diameter, height=job.chamber.height,
                         zones=job.multiscale_zones(), gsd=job.sand.distribution, porosity=job.sand.target_porosity,
-                        density=job.sand.density, sector=job.chamber.sector, seed=job.run.seed)
+                        density=job.sand.density, sector=job.chamber.sector, seed=job.run.seed,
+                        transition_ratio=job.zones.transition_ratio)
 
 
 def time_step_contacts(job: Job) -> dict:

@@ -222,6 +222,10 @@ class Zones(_Section):
     factors: tuple = _f("list:number", (25.0, 50.0, 90.0), doc="GSD scale factor per zone [-]", gt=0.0)
     min_particles_across: float = _f("number", 2.0, doc="each zone at least this many of its largest grains "
                                      "thick [-]", gt=0.0)
+    transition_ratio: float = _f("number", 1.26, doc="largest factor step between neighbouring grains: a larger "
+                                 "step between zones is graded over sub-zones one D50 thick on its coarse side "
+                                 "(scaling.graded_zones; a sharp x2 step packs ~0.04 denser next to it); a value "
+                                 ">= every step keeps them sharp [-]", gt=1.0)
 
     def _check(self):
         object.__setattr__(self, "factors", tuple(float(x) for x in self.factors))
@@ -631,6 +635,12 @@ class Job:
             return scaling.MultiScaleZones.default_vcc(self.chamber.radius, factors=z.factors)
         return scaling.MultiScaleZones(tuple(scaling.ScaleZone(r, f) for r, f in zip(radii, z.factors)))
 
+    def graded_zones(self):
+        """scaling.GradedZones of this job: its zones with the transition sub-zones its specimen is made of
+        (zones.transition_ratio); a grain's zone tag is its sub-zone's index."""
+        return scaling.graded_zones(self.multiscale_zones(), float(self.sand.distribution.d50),
+                                    self.zones.transition_ratio)
+
     def contact_model(self):
         """Grain-grain vcc.ContactModel (rolling resistance when shape.rotation is 'resisted')."""
         c = self.contact
@@ -649,7 +659,8 @@ class Job:
                              weibull_m=c.weibull_m,
                              limit_diameter=c.limit_diameter if c.limit_diameter is not None else 0.5 * float(gsd.dmin),
                              area=c.area, contact_modulus=c.contact_modulus, check_every=c.check_every,
-                             seed=self.run.seed, zone_scale=tuple(float(f) for f in self.zones.factors))
+                             seed=self.run.seed,
+                             zone_scale=tuple(float(f) for f in self.graded_zones().zones.factors))
 
     def wall_contact_model(self):
         """Grain-wall ContactModel: the grain law with contact.wall_friction, no rolling resistance."""

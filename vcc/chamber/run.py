@@ -363,14 +363,18 @@ def _snapshot_depth(label: str, series) -> float:
 
 
 def zone_legend(job) -> dict:
-    """{zone index: 'zone k: r < R mm, x factor, d50 ... mm'} for the zone pictures."""
-    zones = job.multiscale_zones().zones
+    """{zone tag: 'zone k: r < R mm, x factor, d50 ... mm'} for the zone pictures (a transition sub-zone's
+    tag: 'zone k transition: ...', scaling.graded_zones)."""
+    graded = job.graded_zones()
     d50 = job.sand.distribution.d50
+    own = {k: f for k, f in enumerate(job.zones.factors)}
     out = {}
     inner = 0.0
-    for k, z in enumerate(zones):
-        out[k] = (f"zone {k}: r {inner * 1e3:.0f}-{z.outer_radius * 1e3:.0f} mm, x{z.factor:g}, "
-                  f"d50 {d50 * z.factor * 1e3:.2f} mm")
+    for tag, z in enumerate(graded.zones.zones):
+        k = graded.parent[tag]
+        name = f"zone {k}" if z.factor == own[k] else f"zone {k} transition"
+        out[tag] = (f"{name}: r {inner * 1e3:.0f}-{z.outer_radius * 1e3:.0f} mm, x{z.factor:.3g}, "
+                    f"d50 {d50 * z.factor * 1e3:.2f} mm")
         inner = z.outer_radius
     return out
 

@@ -56,7 +56,7 @@ COLLECTIVES_PER_STEP = 3   # the displacement/failure max and the two integer wa
 def sample_specimen(job: Job, rng=None):
     """(x [m], radius [m], zone) of a specimen drawn with the job's generation statistics (module doc, 1)."""
     gen = np.random.default_rng(job.run.seed if rng is None else rng)
-    ms = job.multiscale_zones()
+    ms = job.graded_zones().zones        # the zones and their transition sub-zones, as generate() draws them
     frac = job.chamber.sector_fraction
     h = job.chamber.height
     radii, zone, _ = sample_specimen_radii(job.sand.distribution, ms, h * frac, job.sand.target_porosity, gen)

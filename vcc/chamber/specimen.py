@@ -1,13 +1,21 @@
 """Specimen generation: a multi-scaled cylinder (or sector) of grains at a target porosity by radius expansion.
 
 1. Radii per zone are drawn from the zone's scaled grain size distribution until the zone's solid volume is
-   its annulus volume x (1 - n) (scaling.sample_specimen_radii).
-2. Grains are put, shrunk, on a cubic lattice of each zone (spacing from the zone's volume per grain), away
-   from the zone's boundaries, so nothing overlaps at the start.
+   its annulus volume x (1 - n) (scaling.sample_specimen_radii). A factor step between zones larger than
+   ``transition_ratio`` is graded first (scaling.graded_zones: sub-zones one D50 thick on its coarse side,
+   steps of at most that ratio); a grain's zone tag is its sub-zone's index.
+2. Grains are put, shrunk, at uniformly random places of their own (sub-)zone, none overlapping (random
+   sequential addition): no lattice, whose rows and empty bands along each interface the expansion kept.
 3. The radii grow back to full size in stages with reduced sliding friction and local damping inside a
    chamber enlarged so that the packing is still loose (porosity ``porosity + loosen``): radius expansion
    as in PFC, which cannot by itself reach a dense target in a small chamber, where the walls' loose layers
-   take a large share of the volume.
+   take a large share of the volume. While the specimen is made (expansion and compression) the grains of
+   a zone of factor f are given the density x (f_min / f)^2 (``preparation_masses``): a grain's natural
+   period sqrt(m / k) ~ d sqrt(rho) is then the same in every zone, as it is in the real sand, instead of
+   growing with the up-scaling (x2 in a x25/x50 chamber), so that the coarse zones settle at the pace of
+   the fine one instead of jamming looser (measured: a x11/x22 specimen's zones 0.3639/0.3783 after
+   consolidation with true masses, 0.3742/0.3751 with these). The true masses are restored before the
+   specimen settles.
 4. The chamber then shrinks isotropically (top plate down, lateral wall in, at one strain rate) with the
    reduced friction until the porosity MEASURED inside the walls' loose layer (vcc.chamber.density) is the
    target plus ``approach``; friction is restored and the specimen settles. Porosity is reported per zone
@@ -22,17 +30,22 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from scaling import MultiScaleZones, porosity_by_zone, sample_specimen_radii
+from scaling import GradedZones, MultiScaleZones, graded_zones, porosity_by_zone, sample_specimen_radii
 
 from vcc.chamber.density import specimen_porosity
 from vcc.chamber.job import POROSITY_RANGE
 from vcc.chamber.walls import FULL_CIRCLE, SECTORS, chamber_walls
-from vcc.engine.contact import ContactModel
+from vcc.engine.contact import ContactModel, LinearSpring
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.timestep import stable_time_step
 from vcc.engine.walls import CylinderWall
 from vcc.lab.measure import max_overlap_ratio
+
+
+# the largest factor step between neighbouring grains (scaling.graded_zones): a x1.29 step measured no denser
+# than its zones (small chamber, 0.372), a x2 step 0.04 denser, x2 graded in x1.26 steps within 0.01
+TRANSITION_RATIO = 1.26
 
 
 @dataclass(frozen=True)
@@ -47,6 +60,7 @@ class SpecimenSpec:
     density: float = 2500.0        # grain density [kg/m^3]
     sector: float = FULL_CIRCLE    # 2 pi, pi or pi/2 [rad] (planar frictionless symmetry walls)
     seed: int = 1
+    transition_ratio: float | None = TRANSITION_RATIO   # largest factor step between grains [-] (None: sharp)
 
     def __post_init__(self):
         for name in ("chamber_radius", "height", "density"):
@@ -57,9 +71,18 @@ class SpecimenSpec:
         if not lo < self.porosity < hi:
             raise ValueError(f"SpecimenSpec.porosity = {self.porosity!r} is not allowed: sphere packings lie "
                              f"between about 0.35 (dense) and 0.5 (loose); use a value in ({lo:g}, {hi:g})")
+        tr = self.transition_ratio
+        if tr is not None and not (isinstance(tr, (int, float)) and math.isfinite(tr) and tr > 1.0):
+            raise ValueError(f"SpecimenSpec.transition_ratio = {tr!r} is not allowed: a factor ratio > 1, or None "
+                             "(sharp steps between zones)")
         if not any(isinstance(self.sector, (int, float)) and abs(self.sector - s) <= 1e-12 * s for s in SECTORS):
             raise ValueError(f"SpecimenSpec.sector = {self.sector!r} is not allowed: one of 2 pi, pi, pi/2 [rad] "
                              "(360, 180, 90 deg)")
+
+    @property
+    def graded(self) -> GradedZones:
+        """The (sub-)zones the specimen is made of (scaling.graded_zones of ``zones``)."""
+        return graded_zones(self.zones, float(self.gsd.d50), self.transition_ratio)
 
     @property
     def _sector_deg(self) -> float:
@@ -71,8 +94,8 @@ class SpecimenSpec:
 def specimen_radii(spec: SpecimenSpec) -> np.ndarray:
     """The radii [m] generate() will give the specimen (the same draw: its first use of the seed's stream)."""
     rng = np.random.default_rng(spec.seed)
-    return sample_specimen_radii(spec.gsd, spec.zones, spec.height * spec._sector_deg / 360.0, spec.porosity,
-                                rng).radii
+    return sample_specimen_radii(spec.gsd, spec.graded.zones, spec.height * spec._sector_deg / 360.0,
+                                 spec.porosity, rng).radii
 
 
 def specimen_walls(spec: SpecimenSpec, n_rings: int = 1):
@@ -91,73 +114,70 @@ def _in_sector(x, sector, margin=0.0):
     return ok
 
 
-# the grains start shrunk to this fraction of their lattice spacing (radius of the zone's largest grain / a)
+# the grains start shrunk to this fraction of their zone's spacing (volume per grain)^(1/3) (radius of the
+# zone's largest grain / spacing)
 START_SIZE = 0.3
 
 
-def lattice_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rng):
-    """Positions [m] in the cells of a cubic lattice per zone, the shrink factor that keeps every grain apart,
-    and each grain's lattice spacing [m].
-
-    A zone's sites keep half a spacing off the chamber's walls (lateral, plates, symmetry planes) but only the
-    shrunk grain's own radius off an interface between zones: a band of half a spacing on either side of an
-    interface left empty of centres (what an earlier version did) packed each zone's grains into its
-    interior and left a loose layer at every interface that no later stage closed (measured on the tiny
-    chamber: n 0.47-0.51 across the interface against 0.42 in the zones)."""
+def start_shrink(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray) -> float:
+    """The one factor [-] the radii start shrunk by (they all grow by one factor): START_SIZE x 0.97^4 x the
+    smallest zone's spacing-to-largest-radius ratio, the spacing 0.97 (zone volume / its grains)^(1/3)
+    (``zone``: tags of ``spec.zones``). The shrunk grains fill ~1 % of the volume."""
     z = spec.zones
-    x = np.zeros((len(radii), 3))
-    spacing = np.zeros(len(radii))
     frac = spec._sector_deg / 360.0
-    # one shrink factor for all (the radii grow by one factor): START_SIZE x the smallest zone spacing-to-
-    # largest-radius ratio, from a first estimate of each zone's spacing
-    a0 = {}
+    ratios = []
     for k in range(z.n_zones):
         idx = np.flatnonzero(zone == k)
         if len(idx):
             r_in, r_out = z.inner_radii[k], min(z.outer_radii[k], spec.chamber_radius)
-            a0[k] = 0.97 * (math.pi * (r_out**2 - r_in**2) * spec.height * frac / len(idx)) ** (1.0 / 3.0)
-    shrink = min(START_SIZE * 0.97 ** 4 * a0[k] / radii[zone == k].max() for k in a0)
-    r_wall = spec.chamber_radius
-    for k in range(z.n_zones):
-        idx = np.flatnonzero(zone == k)
-        if not len(idx):
-            continue
-        r_in, r_out = z.inner_radii[k], min(z.outer_radii[k], spec.chamber_radius)
-        a = a0[k]
-        gap = shrink * float(radii[idx].max())       # a shrunk grain's radius: off an interface
-        while True:
-            lo = r_in + gap if r_in > 0.0 else 0.0
-            hi = r_out - (0.5 * a if r_out >= r_wall * (1.0 - 1e-12) else gap)
-            n_side = int(math.ceil(r_out / a)) + 1
-            g = np.arange(-n_side, n_side + 1) * a
-            gz = np.arange(0.5 * a, spec.height - 0.49 * a, a)
-            xx, yy, zz = np.meshgrid(g, g, gz, indexing="ij")
-            sites = np.stack([xx.ravel(), yy.ravel(), zz.ravel()], 1)
-            rc = np.hypot(sites[:, 0], sites[:, 1])
-            keep = (rc >= lo) & (rc <= hi) & _in_sector(sites, spec.sector, 0.5 * a)
-            sites = sites[keep]
-            if len(sites) >= len(idx):
+            a = 0.97 * (math.pi * (r_out**2 - r_in**2) * spec.height * frac / len(idx)) ** (1.0 / 3.0)
+            ratios.append(a / radii[idx].max())
+    return min(START_SIZE * 0.97 ** 4 * min(ratios), 0.999)
+
+
+def random_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rng) -> np.ndarray:
+    """Centres [m] of grains of radii ``radii`` [m] (shrunk: the radii they start with) at uniformly random
+    places of their own zone (tag ``zone`` of ``spec.zones``: rho in [inner, outer) of it), a radius off the
+    lateral wall, the plates and the symmetry planes, none overlapping another: random sequential addition,
+    largest first, on a grid of cells one largest diameter wide. Uniform right up to each interface (a lattice
+    per zone leaves rows and an empty band there, which the expansion kept)."""
+    z = spec.zones
+    r_wall, h = spec.chamber_radius, spec.height
+    cell = 2.0 * float(radii.max())
+    grid: dict = {}
+    x = np.zeros((len(radii), 3))
+    quarter = spec.sector <= 0.5 * math.pi * (1 + 1e-12)
+    half = spec.sector <= math.pi * (1 + 1e-12)
+    inner, outer = z.inner_radii, z.outer_radii
+    for i in np.argsort(-radii, kind="stable"):
+        k, a = int(zone[i]), float(radii[i])
+        r_in = float(inner[k])
+        r_out = min(float(outer[k]), r_wall - a)
+        for _ in range(100_000):
+            rc = math.sqrt(rng.uniform(r_in * r_in, r_out * r_out))
+            th = rng.uniform(0.0, spec.sector)
+            p = (rc * math.cos(th), rc * math.sin(th), rng.uniform(a, h - a))
+            if (half and p[1] < a) or (quarter and p[0] < a):
+                continue
+            c = (int((p[0] + r_wall) // cell), int((p[1] + r_wall) // cell), int(p[2] // cell))
+            if not any((x[j, 0] - p[0]) ** 2 + (x[j, 1] - p[1]) ** 2 + (x[j, 2] - p[2]) ** 2 < (radii[j] + a) ** 2
+                       for dx in (-1, 0, 1) for dy in (-1, 0, 1) for dz in (-1, 0, 1)
+                       for j in grid.get((c[0] + dx, c[1] + dy, c[2] + dz), ())):
                 break
-            a *= 0.97
-        if gap > 0.5 * a:
-            # cannot happen for a zone's own draw (its spacing is ~(volume per grain)^(1/3) > its largest radius)
-            raise RuntimeError(f"lattice of zone {k}: spacing {a:.4g} m too small for its shrunk grains "
-                               f"(radius {gap:.4g} m)")
-        pick = rng.choice(len(sites), size=len(idx), replace=False)
-        x[idx] = sites[pick]
-        spacing[idx] = a
-    # a lattice expanded as it is jams at its own packing fraction (simple cubic: 0.52): put each grain
-    # anywhere inside its cell, so the expansion starts from a disordered state; a grain whose move would
-    # take its shrunk sphere across a zone interface or the lateral wall stays on its site
-    room = np.maximum(0.5 * spacing - shrink * radii, 0.0)
-    moved = x + rng.uniform(-1.0, 1.0, x.shape) * room[:, None]
-    rc = np.hypot(moved[:, 0], moved[:, 1])
-    inner = np.asarray(z.inner_radii)[zone]
-    outer = np.minimum(np.asarray(z.outer_radii)[zone], r_wall)
-    # (and none across the lateral wall: a corner cell's move can reach beyond it)
-    ok = ((inner <= 0.0) | (rc - shrink * radii >= inner)) & (rc + shrink * radii <= outer)
-    x = np.where(ok[:, None], moved, x)
-    return x, shrink, spacing
+        else:
+            raise RuntimeError(f"random layout: no room for grain {i} (radius {a:.4g} m) of zone {k} after "
+                               "100,000 tries")
+        x[i] = p
+        grid.setdefault(c, []).append(i)
+    return x
+
+
+def preparation_density(spec: SpecimenSpec, zone: np.ndarray) -> np.ndarray:
+    """Density [kg/m^3] per grain while the specimen is made: spec.density x (f_min / f)^2, f the factor of
+    its (sub-)zone (tag ``zone`` of ``spec.graded.zones``): the same natural period sqrt(m / k) in every zone
+    (module docstring, 3)."""
+    f = spec.graded.zones.factors
+    return spec.density * (f.min() / f[np.asarray(zone, np.int64)]) ** 2
 
 
 @dataclass
@@ -218,7 +238,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
              rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
              checkpoint=None, resume=None, settle_chunk: int = 500, gravity: float = 0.0,
-             stop=None, approach: float | None = None) -> SpecimenResult:
+             stop=None, approach: float | None = None, preparation_masses: bool = True) -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
@@ -244,12 +264,19 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     the target: with up-scaled grains the walls' loose layer is a few per cent of it, and a chamber shrunk
     to it packs the bulk far denser than the target: measured on the small chamber, 0.345 inside, 1.7 MPa,
     overlaps of 0.19 radii, all of it released again by consolidation.)
+    preparation_masses: the zones' grains at spec.density x (f_min / f)^2 during the expansion and the
+    compression (module docstring, 3), the true masses restored before the settling; applied with a linear
+    contact law and no gravity only (the Hertz step is estimated from the lightest density and the smallest
+    radius together, which the lighter coarse grains would lower for nothing; gravity must act on the true
+    masses while the specimen is made).
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
     frac = spec._sector_deg / 360.0
-    sample = sample_specimen_radii(spec.gsd, spec.zones, spec.height * frac, spec.porosity, rng)
+    graded = spec.graded.zones          # the zones and their transition sub-zones; a grain's tag is its sub-zone
+    sample = sample_specimen_radii(spec.gsd, graded, spec.height * frac, spec.porosity, rng)
     radii, zone = sample.radii, sample.zone
+    prep_masses = preparation_masses and gravity == 0.0 and isinstance(contact.law, LinearSpring)
     if rotation is None:
         rotation = "resisted" if contact.rolling is not None else "free"
     wc = contact.with_friction(friction_during).frictionless() if wall_contact is None else wall_contact
@@ -272,11 +299,11 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
         # lay the grains out in a chamber stretched so that the target's solid volume gives porosity + loosen
         stretch = ((1.0 - spec.porosity) / (1.0 - spec.porosity - loosen)) ** (1.0 / 3.0)
         loose = SpecimenSpec(spec.chamber_radius * stretch, spec.height * stretch,
-                             MultiScaleZones(tuple(type(z)(z.outer_radius * stretch, z.factor) for z in spec.zones.zones),
-                                             spec.zones.centre), spec.gsd, spec.porosity, spec.density, spec.sector,
-                             spec.seed)
-        x, shrink, spacing = lattice_positions(loose, radii, zone, rng)
-        shrink = min(shrink, 0.999)
+                             MultiScaleZones(tuple(type(z)(z.outer_radius * stretch, z.factor) for z in graded.zones),
+                                             graded.centre), spec.gsd, spec.porosity, spec.density, spec.sector,
+                             spec.seed, transition_ratio=None)
+        shrink = start_shrink(loose, radii, zone)
+        x = random_positions(loose, radii * shrink, zone, rng)
         walls = specimen_walls(loose, n_rings)
         probe = generation_contact(contact, friction_during, "expand")
         # the expansion's own step: the same function on the shrunk grains (lighter: a shorter step)
@@ -288,7 +315,8 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
                                gravity=(0.0, 0.0, -gravity / density_scale))
         v = np.zeros_like(x)
         psi, mu_r = (1.0, 0.0) if shape is None else shape(2.0 * radii, rng)
-        parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone, v=v, psi=psi, mu_r=mu_r)
+        density = preparation_density(spec, zone) if prep_masses else spec.density
+        parts = Particles(x=x, radius=radii * shrink, density=density, zone=zone, v=v, psi=psi, mu_r=mu_r)
         sim = Simulation(parts, probe, settings, walls=walls, wall_contact=wc, domain=domain, verbose=verbose)
         log = []
         total = 1.0 / shrink
@@ -392,6 +420,9 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
                    f"{rings[0].radius:.5f} m, height {top.point[2] - walls[0].point[2]:.5f} m")
         sim.set_friction(contact.friction)
         phase, counters = "settle", {"done": 0}
+    if prep_masses:
+        # the true masses from here on (from the radii: the same bits whether or not the run was resumed)
+        sim.set_density(spec.density)
     done = int(counters.get("done", 0))
     while done < settle_steps:
         n_run = min(settle_chunk, settle_steps - done)
