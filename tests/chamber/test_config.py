@@ -171,21 +171,32 @@ def test_small_chamber_file_equals_embedded_job():
 
 def test_small_chamber_is_small_and_quick_on_two_cores():
     est = E.estimate(C.embedded_small_job(), ranks=2)
-    assert 5_000 <= est.particles <= 10_000
+    assert 5_000 <= est.particles <= 12_000         # 11,183: 9,130 + the graded x13/x28 step's finer grains
     assert est.consolidation_seconds < 300          # "a few minutes" on this 2-core machine, by the estimate
     assert est.tip_grains >= 10
 
 
 # ----------------------------------------------------------------------------------------------- the estimate
 def test_full_size_bc1_particle_count():
-    """53,338 particles: 20,684 (x25, r < 0.1 m) + 20,684 (x50, 0.1-0.3 m) + 11,970 (x90, 0.3-0.6 m)."""
+    """53,338 particles in the sharp zones: 20,684 (x25, r < 0.1 m) + 20,684 (x50, 0.1-0.3 m) + 11,970 (x90,
+    0.3-0.6 m). The x2 and x1.8 steps graded in x1.26 and x1.22 steps (zones.transition_ratio 1.26, sub-zones
+    one D50 thick on the coarse side: x31.5 over 0.1-0.117 m, x39.7 to 0.138 m, x60.8 over 0.3-0.332 m, x74.0
+    to 0.371 m) add 4,190 and 3,003: 60,530."""
     job = C.load_job(JOBS / "enel_ismes_bc1_122.toml")
     est = E.estimate(job)
     assert 1e4 <= est.particles <= 1e5
-    assert est.particles == pytest.approx(53_338, rel=0.01)
-    assert [round(z.particles) for z in est.zones] == pytest.approx([20_684, 20_684, 11_970], rel=0.01)
+    assert est.particles == pytest.approx(60_530, rel=0.01)
+    assert [round(z.particles) for z in est.zones] == pytest.approx([20_684, 24_874, 14_973], rel=0.01)
+    # by hand: the zone's count is its volume x (1 - n) over the mean grain volume of each part's scaled GSD
+    gsd, h, n = job.sand.distribution.normalised(), job.chamber.height, job.sand.target_porosity
+    parts = [(0.1, 0.1 + 0.53e-3 * 50 / 2 ** (2 / 3), 50 / 2 ** (2 / 3)),
+             (0.1 + 0.53e-3 * 50 / 2 ** (2 / 3), 0.1 + 0.53e-3 * (50 / 2 ** (2 / 3) + 50 / 2 ** (1 / 3)),
+              50 / 2 ** (1 / 3)),
+             (0.1 + 0.53e-3 * (50 / 2 ** (2 / 3) + 50 / 2 ** (1 / 3)), 0.3, 50.0)]
+    zone1 = sum(math.pi * (b * b - a * a) * h * (1 - n) / gsd.scaled(f).mean_particle_volume() for a, b, f in parts)
+    assert est.zones[1].particles == pytest.approx(zone1, rel=1e-3)
     # what the specimen sampler actually draws (radii only, no positions)
-    sample = scaling.sample_specimen_radii(job.sand.distribution, job.multiscale_zones(), job.chamber.height,
+    sample = scaling.sample_specimen_radii(job.sand.distribution, job.graded_zones().zones, job.chamber.height,
                                            job.sand.target_porosity, rng=0)
     assert len(sample.radii) == pytest.approx(est.particles, rel=0.02)
 
@@ -579,7 +590,9 @@ def test_crushing_is_off_by_default_and_read_from_its_table():
     gsd = job.sand.distribution
     assert (m.sigma_0, m.weibull_m, m.limit_diameter) == (30e6, 4.0, pytest.approx(1e-4))
     assert m.d_0 == pytest.approx(gsd.d50) and m.seed == job.run.seed and m.area == "linear"
-    assert m.zone_scale == tuple(float(f) for f in job.zones.factors)        # sizes of the real grains
+    # sizes of the real grains: one factor per zone tag, the graded steps' sub-zones included
+    assert m.zone_scale == tuple(float(f) for f in job.graded_zones().zones.factors)
+    assert m.zone_scale[0] == job.zones.factors[0] and m.zone_scale[-1] == job.zones.factors[-1]
     assert C.job_from_dict(job.to_dict()) == job                              # round trip
     assert load_text(with_line("crushing", 'sigma_0 = "30 MPa"')).crushing_model().limit_diameter == \
         pytest.approx(0.5 * gsd.dmin)
