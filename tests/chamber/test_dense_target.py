@@ -1,12 +1,12 @@
 """A chamber specimen at the dense target after consolidation (issue #12): n0 = 0.375 (Ticino, Dr ~ 94 %).
 
 The porosity is measured here INDEPENDENTLY of the code's own measure (vcc.chamber.density, exact sphere parts
-by quadrature): the measured volume (the chamber less one coarsest-zone mean diameter along every wall, the
+by quadrature): the measured volume (the chamber less 1.5 coarsest-zone mean diameters along every wall, the
 definition of vcc.chamber.density) is voxelised at 0.5 mm and a voxel is solid when its centre lies inside a
 sphere. Tolerances: overall within 0.005 of n0, every zone and every shell either side of the zone
 interface within 0.01 (a factor-two slip in a volume or a missed zone gives errors of 0.1 and more).
 The specimen is made as every chamber job makes it (vcc.chamber.specimen: the x16/x22 step graded, random
-layout, the zones' masses equalising their grains' periods while it is packed).
+layout).
 """
 import math
 
@@ -101,11 +101,12 @@ def test_every_zone_at_the_dense_target(dense):
 
 
 def test_every_interface_at_the_dense_target(dense):
-    # a sharp x1.375 step gave 0.349 in the shell just outside it (a stratified packing's dense transition
-    # layer); graded into x1.17 steps (SpecimenSpec.transition_ratio) it is within the tolerance. The shells
-    # here hold ~180 grains' volume each: in a x22/x22 control (no step at all) one-diameter shells scatter
-    # with radius by 0.0067 (std), up to 0.017 off, so 0.01 is ~1.5 of that scatter: a tolerance at the
-    # noise of a specimen this small, met by this seed.
+    # The sharp x1.375 step gave 0.349 in the shell just outside it at this seed (a stratified packing's
+    # dense transition layer; x2: 0.336); graded into x1.17 steps (SpecimenSpec.transition_ratio) 0.377.
+    # At this size the shells are near their noise: each holds ~180 grains' volume, and one-diameter shells
+    # of a x22/x22 control (no step at all) scatter with radius by 0.0067 (std), up to 0.017 off. Seeds 1 and
+    # 2 of this specimen, made as here, give worst shells 0.0074 and 0.0136 off (zones within 0.0055); made
+    # as before (sharp step, lattice, one-diameter margin) seeds 5, 1, 2 gave 0.026, 0.012, 0.017.
     spec = dense[0]
     assert spec.graded.zones.n_zones == 3          # the step is graded (x16, x18.8, x22)
     got = measured(dense)

@@ -98,3 +98,28 @@ def test_zone_porosity_of_a_sector_is_that_of_the_full_chamber():
     full, quarter = out[2 * math.pi], out[math.pi / 2]
     assert full[0] == pytest.approx(1 - math.pi / 6, abs=0.02)          # the lattice, away from the wall
     assert quarter == pytest.approx(full, abs=0.03)
+
+
+def test_random_layout_fills_each_subzone_up_to_its_interface_without_overlap():
+    # the start of generation: grains shrunk as generate() shrinks them, at random places of their own
+    # (sub-)zone of the graded zones (x16 | x18.8 | x22), none overlapping, a radius off every wall
+    from vcc.chamber.specimen import random_positions, start_shrink
+    zones = scaling.MultiScaleZones((scaling.ScaleZone(0.035, 16.0), scaling.ScaleZone(0.08, 22.0)))
+    spec = SpecimenSpec(0.08, 0.08, zones, scaling.ticino_ts4(), porosity=0.375, seed=5, sector=math.pi / 2)
+    graded = spec.graded.zones
+    assert graded.factors == pytest.approx([16.0, 16.0 * 1.375 ** 0.5, 22.0])
+    flat = SpecimenSpec(0.08, 0.08, graded, spec.gsd, 0.375, sector=spec.sector, transition_ratio=None)
+    rng = np.random.default_rng(1)
+    sample = scaling.sample_specimen_radii(spec.gsd, graded, 0.08 / 4, 0.375, rng)
+    r = sample.radii * start_shrink(flat, sample.radii, sample.zone)
+    x = random_positions(flat, r, sample.zone, rng)
+    rho = np.hypot(x[:, 0], x[:, 1])
+    inner, outer = graded.inner_radii[sample.zone], graded.outer_radii[sample.zone]
+    assert np.all((rho >= inner) & (rho < outer)) and np.all(rho + r <= 0.08)
+    assert np.all(x[:, :2] >= r[:, None]) and np.all((x[:, 2] >= r) & (x[:, 2] <= 0.08 - r))
+    d = np.linalg.norm(x[:, None, :] - x[None, :, :], axis=2) + np.eye(len(x))
+    assert np.all(d >= r[:, None] + r[None, :])
+    # uniform in each zone's area: the fraction of zone 0's grains inside half its area is ~1/2 (not ~0 or 1,
+    # as a band kept empty along the interface or a lattice row would bias it)
+    z0 = sample.zone == 0
+    assert np.mean(rho[z0] < 0.035 / math.sqrt(2)) == pytest.approx(0.5, abs=0.08)

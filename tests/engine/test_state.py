@@ -87,30 +87,3 @@ def test_a_wall_kind_outside_the_registry_is_refused(tmp_path):
     sim.walls[0].__class__ = Sphere
     with pytest.raises(OSError, match="cannot save a wall of class Sphere"):
         write_checkpoint(sim, str(tmp_path / "ck.h5"))
-
-
-def test_set_density_gives_masses_from_the_radii():
-    # what specimen generation restores after making the coarse zones lighter: m = 4/3 pi r^3 rho x the
-    # density scale, I = 2/5 m r^2, and the critical step (sqrt(m / k) of the lightest grain) follows
-    rng = np.random.default_rng(1)
-    x = np.array([[i * 3e-3, j * 3e-3, 2e-3] for i in range(3) for j in range(3)])
-    r = rng.uniform(0.8e-3, 1.2e-3, len(x))
-    model = ContactModel(LinearSpring(kn=1e4, ks=5e3), friction=0.5)
-    sim = Simulation(Particles(x=x, radius=r, density=2500.0 * (1.0 + np.arange(9))), model,
-                     RunSettings(dt=1e-6, density_scale=10.0), verbose=False, failure_path=None)
-    sim.set_density(2500.0)
-    s = sim.state
-    n = s.n_local
-    m = 4.0 / 3.0 * np.pi * s.radius[:n] ** 3 * 2500.0 * 10.0
-    assert s.mass[:n] == pytest.approx(m, rel=1e-12)
-    assert s.inertia[:n] == pytest.approx(0.4 * m * s.radius[:n] ** 2, rel=1e-12)
-    # the critical step is that of the lightest grain now (sqrt(m / kn), sqrt(I / (ks r^2))); 4x the density: 2x
-    k = int(np.argmin(s.radius[:n]))
-    crit = sim.critical_time_step()
-    assert crit == pytest.approx(min(np.sqrt(m[k] / 1e4), np.sqrt(0.4 * m[k] / 5e3)), rel=1e-12)
-    sim.set_density(4.0 * 2500.0)
-    assert sim.critical_time_step() == pytest.approx(2.0 * crit, rel=1e-12)
-    with pytest.raises(ValueError, match="density"):
-        sim.set_density(-1.0)
-    with pytest.raises(ValueError, match="critical"):
-        sim.set_density(1e-6)

@@ -1,18 +1,20 @@
 """An independent measure of a chamber specimen's porosity (voxels), for tests that check the code's own
 (vcc.chamber.density: exact sphere parts by quadrature). The measured volume is vcc.chamber.density's
-definition: the chamber less one outer-zone mean diameter along every wall."""
+definition: the chamber less MARGIN_DIAMETERS outer-zone mean diameters along every wall."""
 import numpy as np
+
+from vcc.chamber.density import MARGIN_DIAMETERS      # the measured volume's definition (not its measure)
 
 VOXEL = 0.5e-3                          # [m] (grains here are 6-30 mm across: 12-60 voxels per diameter)
 
 
 def voxel_porosity(x, r, r_wall, z0, z1, zones, margin=None):
     """Independent measure: porosity of the measured volume and of its zones and interface shells, by voxels.
-    margin [m]: default one mean diameter of the grains whose centres lie in the outer half of the outer zone
-    (the grains along the lateral wall)."""
+    margin [m]: default MARGIN_DIAMETERS mean diameters of the grains whose centres lie in the outer half of the
+    outer zone (the grains along the lateral wall)."""
     rho = np.hypot(x[:, 0], x[:, 1])
     if margin is None:
-        margin = 2.0 * r[rho >= 0.5 * (zones.inner_radii[-1] + zones.outer_radii[-1])].mean()
+        margin = MARGIN_DIAMETERS * 2.0 * r[rho >= 0.5 * (zones.inner_radii[-1] + zones.outer_radii[-1])].mean()
     R, za, zb = r_wall - margin, z0 + margin, z1 - margin
     g = np.arange(-R + 0.5 * VOXEL, R, VOXEL)
     gz = np.arange(za + 0.5 * VOXEL, zb, VOXEL)

@@ -11,8 +11,8 @@ pack the bulk denser than any sand at Dr 90 % (and jams far above the target str
 measures the porosity with measurement regions kept off the boundaries; the same here:
 
     The measured volume is the chamber less a layer of ``margin`` along the lateral wall and along each
-    plate, ``margin`` = the mean diameter of the coarsest zone's grains (the largest grains that touch a
-    wall; those in the outer half of the outer zone): z in [bottom + margin, top - margin],
+    plate, ``margin`` = MARGIN_DIAMETERS (1.5) x the mean diameter of the coarsest zone's grains (the largest
+    grains that touch a wall; those in the outer half of the outer zone): z in [bottom + margin, top - margin],
     r < R_wall - margin. Inside it the porosity is 1 - (the
     exact volume of the sphere parts inside the region) / (the region's volume), per zone (the outer zone
     ends at R_wall - margin), overall (all zones together) and in shells either side of each zone
@@ -36,7 +36,13 @@ from scaling import MultiScaleZones, porosity_by_zone
 from vcc.chamber.walls import FULL_CIRCLE, sector_fraction
 from vcc.engine.walls import CylinderWall, PlaneWall
 
-MARGIN_DIAMETERS = 1.0      # the measured volume keeps this many coarsest-zone mean diameters off every wall
+# the measured volume keeps this many coarsest-zone mean diameters off every wall: a rigid wall's loose layer
+# is more than its first grain layer (the second, from 1 to 1.5 diameters, is still looser than the bulk).
+# Measured on consolidated specimens: the porosity inside 1, 1.5 and 2 diameters off the walls, small chamber
+# 0.3748, 0.3714, 0.3716; the x16/x22 test specimen (three seeds) 0.3749, 0.368-0.371, 0.364-0.373. With one
+# diameter the densification held the measured 0.375 by packing the bulk ~0.004-0.006 denser, and the
+# coarse outer zone, holding that second layer, read looser than the fine inner one.
+MARGIN_DIAMETERS = 1.5
 
 
 @dataclass(frozen=True)
@@ -60,7 +66,7 @@ class SpecimenPorosity:
              "interfaces": [{"radius": [r for r, _ in prof], "porosity": [p for _, p in prof]}
                             for prof in self.interfaces],
              "margin_m": self.margin, "z_range_m": list(self.z_range), "outer_radius_m": self.outer_radius,
-             "volume": f"chamber less {MARGIN_DIAMETERS:g} coarsest-zone mean diameter along every wall"}
+             "volume": f"chamber less {MARGIN_DIAMETERS:g} coarsest-zone mean diameters along every wall"}
         if emin is not None and emax is not None:
             d["relative_density"] = relative_density(self.overall, emin, emax)
             d["zone_relative_density"] = [relative_density(p, emin, emax) for p in self.zones]

@@ -9,13 +9,7 @@
 3. The radii grow back to full size in stages with reduced sliding friction and local damping inside a
    chamber enlarged so that the packing is still loose (porosity ``porosity + loosen``): radius expansion
    as in PFC, which cannot by itself reach a dense target in a small chamber, where the walls' loose layers
-   take a large share of the volume. While the specimen is made (expansion and compression) the grains of
-   a zone of factor f are given the density x (f_min / f)^2 (``preparation_masses``): a grain's natural
-   period sqrt(m / k) ~ d sqrt(rho) is then the same in every zone, as it is in the real sand, instead of
-   growing with the up-scaling (x2 in a x25/x50 chamber), so that the coarse zones settle at the pace of
-   the fine one instead of jamming looser (measured: a x11/x22 specimen's zones 0.3639/0.3783 after
-   consolidation with true masses, 0.3742/0.3751 with these). The true masses are restored before the
-   specimen settles.
+   take a large share of the volume.
 4. The chamber then shrinks isotropically (top plate down, lateral wall in, at one strain rate) with the
    reduced friction until the porosity MEASURED inside the walls' loose layer (vcc.chamber.density) is the
    target plus ``approach``; friction is restored and the specimen settles. Porosity is reported per zone
@@ -35,7 +29,7 @@ from scaling import GradedZones, MultiScaleZones, graded_zones, porosity_by_zone
 from vcc.chamber.density import specimen_porosity
 from vcc.chamber.job import POROSITY_RANGE
 from vcc.chamber.walls import FULL_CIRCLE, SECTORS, chamber_walls
-from vcc.engine.contact import ContactModel, LinearSpring
+from vcc.engine.contact import ContactModel
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.timestep import stable_time_step
@@ -172,14 +166,6 @@ def random_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rn
     return x
 
 
-def preparation_density(spec: SpecimenSpec, zone: np.ndarray) -> np.ndarray:
-    """Density [kg/m^3] per grain while the specimen is made: spec.density x (f_min / f)^2, f the factor of
-    its (sub-)zone (tag ``zone`` of ``spec.graded.zones``): the same natural period sqrt(m / k) in every zone
-    (module docstring, 3)."""
-    f = spec.graded.zones.factors
-    return spec.density * (f.min() / f[np.asarray(zone, np.int64)]) ** 2
-
-
 @dataclass
 class SpecimenResult:
     sim: Simulation
@@ -238,7 +224,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
              rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
              checkpoint=None, resume=None, settle_chunk: int = 500, gravity: float = 0.0,
-             stop=None, approach: float | None = None, preparation_masses: bool = True) -> SpecimenResult:
+             stop=None, approach: float | None = None) -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
@@ -264,11 +250,6 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     the target: with up-scaled grains the walls' loose layer is a few per cent of it, and a chamber shrunk
     to it packs the bulk far denser than the target: measured on the small chamber, 0.345 inside, 1.7 MPa,
     overlaps of 0.19 radii, all of it released again by consolidation.)
-    preparation_masses: the zones' grains at spec.density x (f_min / f)^2 during the expansion and the
-    compression (module docstring, 3), the true masses restored before the settling; applied with a linear
-    contact law and no gravity only (the Hertz step is estimated from the lightest density and the smallest
-    radius together, which the lighter coarse grains would lower for nothing; gravity must act on the true
-    masses while the specimen is made).
     """
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
@@ -276,7 +257,6 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     graded = spec.graded.zones          # the zones and their transition sub-zones; a grain's tag is its sub-zone
     sample = sample_specimen_radii(spec.gsd, graded, spec.height * frac, spec.porosity, rng)
     radii, zone = sample.radii, sample.zone
-    prep_masses = preparation_masses and gravity == 0.0 and isinstance(contact.law, LinearSpring)
     if rotation is None:
         rotation = "resisted" if contact.rolling is not None else "free"
     wc = contact.with_friction(friction_during).frictionless() if wall_contact is None else wall_contact
@@ -315,8 +295,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
                                gravity=(0.0, 0.0, -gravity / density_scale))
         v = np.zeros_like(x)
         psi, mu_r = (1.0, 0.0) if shape is None else shape(2.0 * radii, rng)
-        density = preparation_density(spec, zone) if prep_masses else spec.density
-        parts = Particles(x=x, radius=radii * shrink, density=density, zone=zone, v=v, psi=psi, mu_r=mu_r)
+        parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone, v=v, psi=psi, mu_r=mu_r)
         sim = Simulation(parts, probe, settings, walls=walls, wall_contact=wc, domain=domain, verbose=verbose)
         log = []
         total = 1.0 / shrink
@@ -420,9 +399,6 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
                    f"{rings[0].radius:.5f} m, height {top.point[2] - walls[0].point[2]:.5f} m")
         sim.set_friction(contact.friction)
         phase, counters = "settle", {"done": 0}
-    if prep_masses:
-        # the true masses from here on (from the radii: the same bits whether or not the run was resumed)
-        sim.set_density(spec.density)
     done = int(counters.get("done", 0))
     while done < settle_steps:
         n_run = min(settle_chunk, settle_steps - done)

@@ -319,33 +319,6 @@ class Simulation:
         if self.energy is not None:   # energy put in by growing the grains, not by any force: a work-in term
             self.energy.add_jump("radius_change", self._total_energy() - before)
 
-    def set_density(self, density) -> None:
-        """Give every owned grain the density ``density`` [kg/m^3] (scalar or one per owned row): mass and moment
-        of inertia from its radius (vcc.engine.state.sphere_mass_inertia) x the run's density_scale.
-
-        Specimen generation makes the coarse zones lighter while it packs them and restores the true masses
-        with this. Collective; call between steps. Refused when the current time step would exceed the new
-        critical one."""
-        s = self.state
-        n = s.n_local
-        rho = np.broadcast_to(np.asarray(density, float), (n,))
-        if not np.all(np.isfinite(rho) & (rho > 0)):
-            raise ValueError(f"set_density density = {density!r} is not allowed: must be a finite density > 0 "
-                             "[kg/m^3]")
-        mass, inertia = sphere_mass_inertia(s.radius[:n], rho)
-        old = (self.mass_min, self.inertia_min, self.rho_min)
-        s.mass[:n] = mass * self.settings.density_scale
-        s.inertia[:n] = inertia * self.settings.density_scale
-        lo = self.domain.max_array(np.array([-s.mass[:n].min(initial=np.inf), -s.inertia[:n].min(initial=np.inf),
-                                             -(rho.min(initial=np.inf) * self.settings.density_scale)]))
-        self.mass_min, self.inertia_min, self.rho_min = -float(lo[0]), -float(lo[1]), -float(lo[2])
-        crit = self.critical_time_step()
-        if self.dt > crit:
-            self.mass_min, self.inertia_min, self.rho_min = old
-            raise ValueError(f"set_density: the time step {self.dt:.4g} s would exceed the critical step {crit:.4g} s "
-                             "of the grains at this density")
-        self.dt_critical = crit
-
     # ------------------------------------------------------------------ deforming periodic cell
     def set_strain_rate(self, rate) -> None:
         """Deform the periodic box homogeneously at the diagonal velocity gradient ``rate`` = (D_x, D_y, D_z) [1/s]
