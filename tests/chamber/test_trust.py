@@ -488,14 +488,17 @@ def test_19_zones_get_a_categorical_legend_with_factor_and_d50(tmp_path):
     legend = zone_legend(job)
     d50 = job.sand.distribution.d50
     assert legend[0] == f"zone 0: r 0-45 mm, x16, d50 {16 * d50 * 1e3:.2f} mm"
-    assert legend[1].startswith("zone 1: r 45-100 mm, x25, d50")
+    # the x16/x25 step is graded (zones.transition_ratio): one sub-zone x20, one of its D50 thick, in zone 1
+    assert legend[1] == f"zone 1 transition: r 45-56 mm, x20, d50 {20 * d50 * 1e3:.2f} mm"
+    assert legend[2].startswith("zone 1: r 56-100 mm, x25, d50")
     rng = np.random.default_rng(1)
     x = rng.uniform(-0.1, 0.1, (300, 3))
-    zone = (np.hypot(x[:, 0], x[:, 1]) > 0.045).astype(int)
+    rho = np.hypot(x[:, 0], x[:, 1])
+    zone = (rho > 0.045).astype(int) + (rho > 0.045 + 20 * d50).astype(int)
     fig = plot_specimen_slice(tmp_path / "z.png", x, np.full(300, 0.004), zone, slice_width=0.02,
                               categories=legend, label="zone")
     texts = [t.get_text() for t in fig.axes[0].get_legend().get_texts()]
-    assert texts == [legend[0], legend[1]] and len(fig.axes) == 1       # a legend, no colour bar
+    assert texts == [legend[0], legend[1], legend[2]] and len(fig.axes) == 1       # a legend, no colour bar
     assert render_specimen_png(tmp_path / "z3.png", x, np.full(300, 0.004), zone, categories=legend,
                                label="zone", backend="matplotlib") == "matplotlib"
 
