@@ -600,3 +600,18 @@ def test_crushing_is_off_by_default_and_read_from_its_table():
     raises_key(with_line("crushing", 'sigma_0 = "30 MPa"\narea = "hertz"'), "crushing.contact_modulus")
     raises_key(with_line("crushing", 'sigma_0 = "30 MPa"\narea = "round"'), "crushing.area", "'linear'")
     raises_key(with_line("crushing", 'sigma_0 = 30e6'), "crushing.sigma_0", "unit")
+
+
+def test_the_estimate_predicts_the_recorded_full_size_run():
+    """vcc check's time for a campaign case that ran (its study record: the job TOML and the measured
+    penetration seconds on the recorded ranks) within 20 %: the small chamber's ratio had put it 2x short."""
+    import json
+    rec = json.loads((REPO / "studies/enel_ismes/bc3_122/bc3_122_record.json").read_text())
+    job = C.loads_job(rec["job_toml"])
+    summary = json.loads((REPO / "studies/enel_ismes/bc3_122/bc3_122_summary.json").read_text())
+    measured = summary["timing"]["penetration_seconds"]
+    est = E.estimate(job, ranks=summary["ranks"])
+    assert est.penetration_steps == pytest.approx(summary["penetration"]["steps"], rel=0.01)
+    # the recorded specimen's grains (the graded zones of today's specimens hold ~12 % more)
+    predicted = est.penetration_steps * summary["particles"] / (est.rate * est.ranks)
+    assert predicted == pytest.approx(measured, rel=0.2), (predicted, measured)

@@ -40,8 +40,9 @@ beyond ``LONG_JOB_SECONDS`` (a day) on the given ranks gets a warning.
 Time = steps x particles / (rate x ranks), ``rate`` = particle-steps per second per core: default
 ``DEFAULT_RATE`` = :func:`measured_rate`, from the kernels' measured costs in ``COSTS`` (the bench step: one
 particle's integration + its candidate pairs' forces + its share of a neighbour rebuild) times the measured
-ratio of the chamber workload to the bench (``benchmarks/chamber_workload.py``: the small chamber's
-penetration, walls, cone, servos and output included, against the bench physics, in one process). Division
+ratio of a measured full-size chamber run's penetration rate (walls, cone, servos and output included) to the
+model's bench rate (``COSTS["chamber_ratio"]``; tests/chamber/test_config.py holds the estimate to the recorded
+campaign runs). Division
 by ranks assumes ideal scaling (2 ranks measured at 0.92 of it with ``benchmarks/side_by_side.py``);
 ``vcc check --ranks P`` prints the simulated decomposition's own prediction (vcc.chamber.scaleout).
 """
@@ -77,7 +78,12 @@ COSTS = {
     "wall_scan_s": 4.1e-09,         # [s] per owned particle per wall per step (the candidate-list wall phase)
     "rebuild_particle_s": 4.3e-06,  # [s] per particle (owned + ghost) per neighbour rebuild (build + halo)
     "steps_per_rebuild": 1000.0,    # [-] the bench's (a packing at rest); a moving chamber rebuilds more often
-    "chamber_ratio": 1.27,          # [-] chamber workload / bench rate (benchmarks/chamber_workload.py)
+    # [-] measured chamber rate / this model's bench rate (6.85e6 per second): the full-size BC3 122/54 sector
+    # (studies/enel_ismes/bc3_122, 13,472 grains, 1 rank at 94-100 % of a core, 2026-12-22) pushed its cone at
+    # 4.30e6 particle-steps per wall-clock second. The small chamber's 1.27 (per CPU second, 2026-12-15) put
+    # vcc check's estimates 2x too short at full size: there the chamber / bench ratio per CPU second was
+    # 0.92-1.07, and the costs above are CPU seconds of a shared machine, not seconds of a quiet core
+    "chamber_ratio": 0.627,
     "ghost_refresh_s": 7.3e-09,     # [s] per ghost row packed or unpacked per step
     "latency_s": 2.5e-06,           # [s] per message
     "seconds_per_byte": 9.2e-11,    # [s/B] (11 GB/s)
@@ -94,7 +100,7 @@ def measured_rate(costs: dict | None = None) -> float:
     return c["chamber_ratio"] / bench_step
 
 
-DEFAULT_RATE = measured_rate()   # particle-steps / s / rank (~8.7e6)
+DEFAULT_RATE = measured_rate()   # particle-steps / s / rank (~4.3e6)
 BYTES_PER_PARTICLE = 1.0e3       # [B] (vcc bench bytes_per_particle)
 BASE_BYTES_PER_RANK = 160e6      # [B] interpreter + numpy + compiled kernels (measured RSS)
 CONSOLIDATION_CROSSINGS = 100.0  # wave crossings of max(D, H) to consolidate (an estimate)
@@ -266,7 +272,8 @@ def format_estimate(est: Estimate, job: Job | None = None) -> str:
     L.append(f"  steps: generation ~{est.generation_steps} (an estimate) + consolidation ~{est.consolidation_steps} "
              f"({CONSOLIDATION_CROSSINGS:g} wave crossings of the chamber at {est.wave_speed:.0f} m/s, an estimate) + "
              f"penetration {est.penetration_steps}")
-    source = (f" (measured kernel costs, {COSTS['date']}, x {COSTS['chamber_ratio']:g} chamber workload)"
+    source = (f" (measured kernel costs, {COSTS['date']}, x {COSTS['chamber_ratio']:g}: a full-size chamber run's "
+              "measured rate)"
               if est.rate == DEFAULT_RATE else " (given)")
     L.append(f"  time on {est.ranks} rank(s) at {est.rate:.3g} particle-steps/s per rank{source}: generation "
              f"{_duration(est.generation_seconds)}, consolidation {_duration(est.consolidation_seconds)}, "
