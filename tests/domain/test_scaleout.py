@@ -52,17 +52,24 @@ def test_sampled_specimen_has_the_job_statistics():
     x, r, zone = sample_specimen(job)
     est = estimate.estimate(job)
     ms = job.multiscale_zones()
+    graded = job.graded_zones()            # the tags are sub-zones: the zones and their graded transitions
+    parent = graded.parent_of(zone)
+    assert len(graded.zones.zones) > len(ms.zones)     # the small chamber's x2.15 step is graded
+    gsd = job.sand.distribution
+    factor = np.array([z.factor for z in graded.zones.zones])[zone]
+    # every grain within its own sub-zone's scaled grading
+    assert np.all(2 * r <= gsd.dmax * factor * (1 + 1e-9)) and np.all(2 * r >= gsd.dmin * factor * (1 - 1e-9))
     rc = np.hypot(x[:, 0], x[:, 1])
     for z in est.zones:
-        rows = zone == z.zone
+        rows = parent == z.zone
         # the count the estimate expects, to sampling noise; every grain inside its annulus and the height
         assert abs(rows.sum() - z.particles) < 0.05 * z.particles + 30
         assert rc[rows].min() >= ms.inner_radii[z.zone] and rc[rows].max() <= z.outer_radius
-        assert 2 * r[rows].max() <= z.d_max * (1 + 1e-9) and 2 * r[rows].min() >= z.d_min * (1 - 1e-9)
+        assert 2 * r[rows].max() <= z.d_max * (1 + 1e-9)
     assert x[:, 2].min() >= 0 and x[:, 2].max() <= job.chamber.height
     # each zone's solid is its volume x (1 - porosity), as generation makes it
     for z in est.zones:
-        rows = zone == z.zone
+        rows = parent == z.zone
         solid = (4.0 / 3.0 * np.pi * r[rows] ** 3).sum()
         assert solid == pytest.approx(z.volume * (1 - job.sand.target_porosity), rel=0.02)
 
@@ -83,6 +90,19 @@ def test_scaleout_report_and_efficiency_model():
         assert word in text
     with pytest.raises(ValueError, match="ranks = 5000"):
         S.scaleout(job, 5000)
+
+
+def test_scaleout_step_predicts_the_recorded_full_size_run():
+    """The simulated 1-rank step of a campaign case that ran (its study record) against its measured
+    penetration seconds per step per grain, within 25 %: uncalibrated, the CPU-second costs gave 1.29e-7 s
+    against 2.33e-7 s measured (1.8x too fast)."""
+    from vcc.chamber import scaleout as S
+    from vcc.chamber.job import loads_job
+    rec = json.loads((REPO / "studies/enel_ismes/bc3_122/bc3_122_record.json").read_text())
+    summary = json.loads((REPO / "studies/enel_ismes/bc3_122/bc3_122_summary.json").read_text())
+    rep = S.scaleout(loads_job(rec["job_toml"]), 1)
+    measured = summary["timing"]["penetration_seconds"] / (summary["penetration"]["steps"] * summary["particles"])
+    assert rep.step_time / rep.particles == pytest.approx(measured, rel=0.25)
 
 
 def test_vcc_check_ranks_prints_the_simulated_decomposition(capsys):
