@@ -84,6 +84,10 @@ COSTS = {
     # vcc check's estimates 2x too short at full size: there the chamber / bench ratio per CPU second was
     # 0.92-1.07, and the costs above are CPU seconds of a shared machine, not seconds of a quiet core
     "chamber_ratio": 0.627,
+    # [-] measured / modelled compute time per particle-step of vcc.chamber.scaleout's step model (its compute
+    # terms: particles, walls, pairs, rebuilds): the same full-size run, 2.33e-7 s measured against the
+    # model's 1.29e-7 s on 1 rank (the costs are CPU seconds of a shared machine); messages are not scaled
+    "compute_scale": 1.80,
     "ghost_refresh_s": 7.3e-09,     # [s] per ghost row packed or unpacked per step
     "latency_s": 2.5e-06,           # [s] per message
     "seconds_per_byte": 9.2e-11,    # [s/B] (11 GB/s)

@@ -127,6 +127,7 @@ class ScaleoutReport:
 def _step_seconds(owned, ghosts, sent, messages, pairs, halo_bytes, ranks, n_walls, c) -> np.ndarray:
     t = owned * (c["particle_s"] + n_walls * c["wall_scan_s"]) + pairs * c["pair_s"]
     t = t + (owned + ghosts) * c["rebuild_particle_s"] / c["steps_per_rebuild"]
+    t = t * c.get("compute_scale", 1.0)      # calibrated on a measured full-size run (estimate.COSTS)
     if ranks > 1:
         t = t + (sent + ghosts) * c["ghost_refresh_s"] + messages * c["latency_s"] + halo_bytes * \
             c["seconds_per_byte"] + COLLECTIVES_PER_STEP * math.ceil(math.log2(ranks)) * c["allreduce_s"]
