@@ -594,8 +594,9 @@ class Job:
             warnings.append(f"chamber.sector = {math.degrees(self.chamber.sector):g} deg: the symmetry planes are "
                             "rigid frictionless walls; where they meet on the cone's axis the packing is loose "
                             "(full-size 90 deg specimen: n 0.54 / 0.45 / 0.42 within 10 / 20 / 30 mm of the axis "
-                            "against 0.37-0.39 in the 360 deg chamber), on the cone's path: qc is biased low "
-                            "(small chamber: -14 %), use '360 deg' for results compared with the lab")
+                            "against 0.37-0.39 in the 360 deg chamber), on the cone's path: qc may be biased low "
+                            "(sector against 360 deg: small chamber -14 % at 1.4 sigma, full size -5 % at 0.6 sigma); "
+                            "use '360 deg' for results compared with the lab")
         # penetration depth
         if not self.cone.depth < self.chamber.height:
             raise _bad("cone.depth", format_quantity(self.cone.depth, "length"),
