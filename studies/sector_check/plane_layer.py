@@ -1,5 +1,6 @@
 """Where is a 90 deg sector looser than the 360 deg chamber? Porosity maps of consolidated specimens.
 
+    python -m pip install -e ".[studies]"      # scipy, for its kd-tree (not a dependency of vcc itself)
     python studies/sector_check/plane_layer.py SECTOR_CONSOLIDATED.h5 FULL_CONSOLIDATED.h5 --out DIR
 
 An independent measure (not vcc.chamber.density's exact slicing): uniformly random points in a window
