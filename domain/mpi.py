@@ -23,6 +23,7 @@ from .ghosts import copy_rows, pack_xvw, refresh_ghosts, unpack_xvw, wrap
 from .plan import (ghost_sends, halo_requirement, largest_feasible_ranks, periodic_shifts, rank_rmax,
                    thickness_violations)
 from .rcb import build_rcb, check_thickness
+from .rotation import KEY_GID_MASK, check_order, pack_xvw_turned, refresh_turned, turn_particles, wrap_wedge
 
 # Which arrays travel with a migrating particle and which are copied into ghosts is the state's to say
 # (state.migrate_fields, state.ghost_fields: the field schema of vcc.engine.state, which this package cannot
@@ -59,10 +60,25 @@ class MPIDomain:
         self._send = {}          # dest rank -> local rows sent as ghosts (order = receiver's order)
         self._recv = {}          # source rank -> (first ghost row offset, count)
         self._self_src = np.zeros(0, np.int64)
+        self._self_turn = np.zeros(0, np.int64)
+        self._send_turn = {}     # dest rank -> steps of 2 pi / order each sent row is turned by
+        self.order = 1           # rotational periodicity about z (domain.rotation)
+        self.ghost_turn = np.zeros(0, np.int64)
         self._send_buf = None
         self._recv_buf = None
         self._reqs = []
         self.log = []
+
+    def set_rotation(self, order: int) -> None:
+        """Periodic under turns of 2 pi / order about the z axis (1: not); the next rebuild applies it."""
+        self.order = check_order(order)
+
+    def _wrap_wedge(self, state) -> None:
+        if self.order > 1:
+            n = state.n_local
+            steps = np.zeros(n, np.int64)
+            wrap_wedge(state.x, n, self.order, steps)
+            turn_particles(state, steps, self.order)
 
     # ------------------------------------------------------------------ reductions
     def max(self, value: float) -> float:
@@ -207,6 +223,8 @@ class MPIDomain:
         if self.box is not None:
             lo, hi = np.asarray(self.box.lo, float), np.asarray(self.box.hi, float)
             wrap(state.x, n, lo, hi, np.asarray(self.box.periodic, np.bool_))
+        if not distributed:     # a restart's rows are as checkpointed (its rebuild does not wrap either)
+            self._wrap_wedge(state)
         owner = self.tree.owner(state.x[:n])
         radius = state.radius[:n]
         r_max = float(radius.max(initial=0.0))
@@ -269,7 +287,7 @@ class MPIDomain:
         send = [None] * self.size
         if leaving.any():
             lo_gid = keys >> 32
-            hi_gid = keys & 0xFFFFFFFF
+            hi_gid = keys & KEY_GID_MASK
         for q in range(self.size):
             if q == self.rank:
                 continue
@@ -302,6 +320,8 @@ class MPIDomain:
         periodic = np.zeros(3, np.bool_) if self.box is None else np.asarray(self.box.periodic, np.bool_)
         if self.box is not None and wrap_positions:
             wrap(state.x, n, np.asarray(self.box.lo, float), np.asarray(self.box.hi, float), periodic)
+        if wrap_positions:
+            self._wrap_wedge(state)
         if history is None:
             history = (np.zeros(0, np.int64), np.zeros((0, 3)), np.zeros((0, 3)))
         self._rebuilds += 1
@@ -333,35 +353,48 @@ class MPIDomain:
         my_rmax = float(r.max()) if n else 0.0
         rmax_of = np.asarray(self.comm.allgather(my_rmax))
         shifts = [np.zeros(3)] if self.box is None else periodic_shifts(self.box.lo, self.box.hi, periodic)
-        sends = ghost_sends(x, r, self.rank, self.tree.lo, self.tree.hi, rmax_of, skin, r_max_global, shifts)
+        sends = ghost_sends(x, r, self.rank, self.tree.lo, self.tree.hi, rmax_of, skin, r_max_global, shifts,
+                            self.order)
         # self images first, then ghosts from other ranks in rank order
-        self_rows = [(rows, s) for rows, s in sends.pop(self.rank, [])]
+        self_rows = sends.pop(self.rank, [])
         send_rows = {}
         send_shift = {}
+        send_turn = {}
         for q, lst in sends.items():
-            send_rows[q] = np.concatenate([rows for rows, _ in lst])
-            send_shift[q] = np.concatenate([np.repeat(s[None, :], len(rows), 0) for rows, s in lst])
+            send_rows[q] = np.concatenate([rows for rows, _, _ in lst])
+            send_shift[q] = np.concatenate([np.repeat(s[None, :], len(rows), 0) for rows, s, _ in lst])
+            send_turn[q] = np.concatenate([np.full(len(rows), k, np.int64) for rows, _, k in lst])
         counts_out = np.zeros(self.size, np.int64)
         for q, rows in send_rows.items():
             counts_out[q] = len(rows)
         counts_in = np.empty(self.size, np.int64)
         self.comm.Alltoall(counts_out, counts_in)
-        n_self = sum(len(rows) for rows, _ in self_rows)
+        n_self = sum(len(rows) for rows, _, _ in self_rows)
         n_ghost = n_self + int(counts_in.sum())
         state.reserve(n + n_ghost)
         state.n_ghost = n_ghost
         owner = np.full(n_ghost, -1, np.int64)
+        turn = np.zeros(n_ghost, np.int64)
         k = n
         self_src = []
-        for rows, s in self_rows:
+        self_turn = []
+        for rows, s, step in self_rows:
             c = len(rows)
             state.shift[k:k + c] = s
             self_src.append(rows)
+            self_turn.append(np.full(c, step, np.int64))
             k += c
         self._self_src = np.concatenate(self_src) if self_src else np.zeros(0, np.int64)
-        owner[:n_self] = self._self_src
+        self._self_turn = np.concatenate(self_turn) if self_turn else np.zeros(0, np.int64)
+        # a periodic self-image keeps its sums on its owner's row; a turned one is evaluated from both sides
+        # (domain.serial._rebuild_wedge), as another rank's ghost is
+        owner[:n_self] = np.where(self._self_turn == 0, self._self_src, -1)
+        turn[:n_self] = self._self_turn
         for name in tuple(state.ghost_fields) + ("x", "v", "w"):
             copy_rows(n, self._self_src, n_self, getattr(state, name))
+        if self.order > 1:
+            refresh_turned(n, self._self_src, self._self_turn, n_self, self.order, state.x, state.v, state.w)
+        self._send_turn = send_turn
         # exchange static ghost data once, then only x, v, w each step
         self._send = send_rows
         self._recv = {}
@@ -377,8 +410,8 @@ class MPIDomain:
         static = {}
         for q, rows in send_rows.items():
             cols = [getattr(state, name)[rows].astype(float).reshape(len(rows), -1) for name in names]
-            static[q] = np.ascontiguousarray(np.hstack(cols + [send_shift[q]]))
-        got = self._exchange(static, sum(widths) + 3)
+            static[q] = np.ascontiguousarray(np.hstack(cols + [send_shift[q], send_turn[q][:, None].astype(float)]))
+        got = self._exchange(static, sum(widths) + 4)
         for q, (o, c) in self._recv.items():
             a = got[q]
             col = 0
@@ -387,7 +420,9 @@ class MPIDomain:
                 dst[o:o + c] = a[:, col:col + width].reshape((c,) + dst.shape[1:]).astype(dst.dtype)
                 col += width
             state.shift[o:o + c] = a[:, col:col + 3]
+            turn[o - n:o - n + c] = a[:, col + 3].astype(np.int64)
         self.ghost_owner = owner
+        self.ghost_turn = turn
         self._send_buf = None
         self.refresh_halo(state, count=False)
 
@@ -410,7 +445,9 @@ class MPIDomain:
         t = time.perf_counter()
         n = state.n_local
         m = len(self._self_src)
-        if m:
+        if m and self.order > 1:
+            refresh_turned(n, self._self_src, self._self_turn, m, self.order, state.x, state.v, state.w)
+        elif m:
             refresh_ghosts(n, self._self_src, m, state.x, state.v, state.w)
         if self._send_buf is None:
             self._send_buf = {q: np.empty((len(rows), 9)) for q, rows in self._send.items()}
@@ -418,7 +455,10 @@ class MPIDomain:
         reqs = [self.comm.Irecv(self._recv_buf[q], source=q, tag=9) for q in self._recv]
         for q, rows in self._send.items():
             buf = self._send_buf[q]
-            pack_xvw(rows, state.x, state.v, state.w, buf)
+            if self.order > 1:
+                pack_xvw_turned(rows, self._send_turn[q], self.order, state.x, state.v, state.w, buf)
+            else:
+                pack_xvw(rows, state.x, state.v, state.w, buf)
             reqs.append(self.comm.Isend(buf, dest=q, tag=9))
         self._reqs = reqs
         self.comm_seconds += time.perf_counter() - t

@@ -31,6 +31,7 @@ from itertools import product
 import numpy as np
 
 from .rcb import build_rcb, point_box_distance_sq
+from .rotation import turned_positions, wedge_candidates
 
 HALO_FLOATS_PER_GHOST = 9          # x, v, w refreshed every step (domain.mpi.pack_xvw)
 BYTES_PER_FLOAT = 8
@@ -96,11 +97,14 @@ def periodic_shifts(box_lo, box_hi, periodic) -> list[np.ndarray]:
 
 
 def ghost_sends(x: np.ndarray, r: np.ndarray, rank: int, lo_all: np.ndarray, hi_all: np.ndarray,
-                rmax_of: np.ndarray, skin: float, r_max_global: float, shifts) -> dict:
-    """Rows of this rank's particles (x, r) to send to each rank q as ghosts: {q: [(rows, shift), ...]}.
+                rmax_of: np.ndarray, skin: float, r_max_global: float, shifts, order: int = 1) -> dict:
+    """Rows of this rank's particles (x, r) to send to each rank q as ghosts: {q: [(rows, shift, step), ...]}.
 
     Particle i goes to q with image shift s when x_i + s is within r_i + r_max(q) + skin of q's box; q = rank
-    only with a non-zero s (a periodic self-image). Ranks in increasing order, shifts in the given order.
+    only with a non-zero s (a periodic self-image). Rotationally periodic (``order`` > 1, domain.rotation; then
+    ``shifts`` is the zero shift only) also its images turned by step = 1 .. order - 1 steps of 2 pi / order
+    that lie within r_i + max r_max + skin of the wedge, to every rank (this one included) within
+    r_i + r_max(q) + skin of them. Ranks in increasing order, shifts and steps in the given order.
     """
     n = len(x)
     lo_me, hi_me = lo_all[rank], hi_all[rank]
@@ -111,17 +115,31 @@ def ghost_sends(x: np.ndarray, r: np.ndarray, rank: int, lo_all: np.ndarray, hi_
     xc, rc = x[cand], r[cand]
     near_boxes = [boxes_distance_sq(lo_me + s, hi_me + s, lo_all, hi_all) < reach * reach for s in shifts]
     sends = {}
-    if not len(cand):
-        return sends
-    for q in np.flatnonzero(np.any(near_boxes, axis=0)):
-        q = int(q)
-        for s, ok in zip(shifts, near_boxes):
-            if not ok[q] or (q == rank and not s.any()):
+    if len(cand):
+        for q in np.flatnonzero(np.any(near_boxes, axis=0)):
+            q = int(q)
+            for s, ok in zip(shifts, near_boxes):
+                if not ok[q] or (q == rank and not s.any()):
+                    continue
+                cut = rc + rmax_of[q] + skin
+                near = point_box_distance_sq(xc + s, lo_all[q], hi_all[q]) < cut * cut
+                if near.any():
+                    sends.setdefault(q, []).append((cand[near], s, 0))
+    if order > 1 and n:
+        zero = np.zeros(3)
+        buf = np.empty(n, np.int64)
+        for k in range(1, order):
+            m = wedge_candidates(x, r, order, k, float(rmax_of.max()) + skin, buf)
+            if not m:
                 continue
-            cut = rc + rmax_of[q] + skin
-            near = point_box_distance_sq(xc + s, lo_all[q], hi_all[q]) < cut * cut
-            if near.any():
-                sends.setdefault(q, []).append((cand[near], s))
+            rows = buf[:m].copy()
+            xk = turned_positions(x[rows], k, order)
+            for q in range(len(lo_all)):
+                cut = r[rows] + rmax_of[q] + skin
+                near = point_box_distance_sq(xk, lo_all[q], hi_all[q]) < cut * cut
+                if near.any():
+                    sends.setdefault(q, []).append((rows[near], zero, k))
+        sends = {q: sends[q] for q in sorted(sends)}
     return sends
 
 
@@ -182,7 +200,7 @@ def plan_decomposition(x: np.ndarray, radius: np.ndarray, weight: np.ndarray, n_
         rows = order[starts[p]:starts[p + 1]]
         for q, lst in ghost_sends(x[rows], radius[rows], p, tree.lo, tree.hi, rmax_of, skin, r_max_global,
                                   shifts).items():
-            c = sum(len(rr) for rr, _ in lst)
+            c = sum(len(item[0]) for item in lst)
             ghosts[q] += c
             if q != p:
                 sent[p] += c

@@ -10,6 +10,7 @@ import numpy as np
 
 from .box import Box
 from .ghosts import copy_rows, periodic_images, refresh_ghosts, wrap
+from .rotation import check_order, refresh_turned, rotational_images, turn_particles, wrap_wedge
 
 
 class SerialDomain:
@@ -22,6 +23,12 @@ class SerialDomain:
         self.box = box
         self.src = np.zeros(0, np.int64)
         self.ghost_owner = np.zeros(0, np.int64)   # owned row a ghost images (>= 0), or -1 (another rank's)
+        self.order = 1                             # rotational periodicity about z (domain.rotation)
+        self.ghost_turn = np.zeros(0, np.int64)    # steps of 2 pi / order each ghost is turned by
+
+    def set_rotation(self, order: int) -> None:
+        """Periodic under turns of 2 pi / order about the z axis (1: not); the next rebuild applies it."""
+        self.order = check_order(order)
 
     # --- halo -------------------------------------------------------------------------------------
     comm_seconds = 0.0
@@ -41,6 +48,9 @@ class SerialDomain:
         """
         state.n_ghost = 0
         box = self.box
+        if self.order > 1:
+            return self._rebuild_wedge(state, r_max, skin, history, wrap_positions)
+        self.ghost_turn = np.zeros(0, np.int64)
         if box is None or not any(box.periodic):
             self.src = np.zeros(0, np.int64)
             self.ghost_owner = self.src
@@ -69,6 +79,35 @@ class SerialDomain:
         refresh_ghosts(n, self.src, count, state.x, state.v, state.w)
         return history
 
+    def _rebuild_wedge(self, state, r_max, skin, history, wrap_positions):
+        """Rotational periodicity: owned particles turned back into the wedge (with every vector they carry),
+        then their images turned by 1 .. order - 1 steps within reach of the wedge. An image is not its owner's
+        row for the sums (ghost_owner -1): each partner of a pair across a face evaluates it in its own frame,
+        as a pair across ranks is (the turned geometry is bit for bit the same)."""
+        n = state.n_local
+        if wrap_positions:
+            steps = np.zeros(n, np.int64)
+            wrap_wedge(state.x, n, self.order, steps)
+            turn_particles(state, steps, self.order)
+        cap = max(16, len(self.src), n // 4)
+        while True:
+            src = np.empty(cap, np.int64)
+            step = np.empty(cap, np.int64)
+            count = rotational_images(state.x, state.radius, n, self.order, r_max + skin, src, step)
+            if count <= cap:
+                break
+            cap = int(count * 1.2) + 16
+        state.reserve(n + count)
+        state.n_ghost = count
+        self.src = src[:count].copy()
+        self.ghost_turn = step[:count].copy()
+        self.ghost_owner = np.full(count, -1, np.int64)
+        state.shift[:n + count] = 0.0
+        for name in state.ghost_fields:
+            copy_rows(n, self.src, count, getattr(state, name))
+        refresh_turned(n, self.src, self.ghost_turn, count, self.order, state.x, state.v, state.w)
+        return history
+
     def start_refresh(self, state) -> None:
         self.refresh_halo(state)
 
@@ -77,7 +116,10 @@ class SerialDomain:
 
     def refresh_halo(self, state) -> None:
         """Copy positions and velocities into the ghosts (every step)."""
-        if state.n_ghost:
+        if state.n_ghost and self.order > 1:
+            refresh_turned(state.n_local, self.src, self.ghost_turn, state.n_ghost, self.order, state.x, state.v,
+                           state.w)
+        elif state.n_ghost:
             refresh_ghosts(state.n_local, self.src, state.n_ghost, state.x, state.v, state.w)
 
     # --- reductions ---------------------------------------------------------------------------------

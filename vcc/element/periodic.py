@@ -201,7 +201,7 @@ def prepare_periodic(spec: TriaxialSpec, domain=None, progress=None) -> Prepared
     sig = cell_stress(sim)
     lo, hi = np.asarray(sim.box.lo, float), np.asarray(sim.box.hi, float)
     solid = sim.domain.sum_exact(4.0 / 3.0 * math.pi * s.radius[: s.n_local] ** 3)
-    keys = pair_keys(sim.pair_p, sim.pair_q, sim.n_pairs, s.gid)
+    keys = pair_keys(sim.pair_p, sim.pair_q, sim.n_pairs, s.gid, sim.copy_index(), sim.order)
     touching = np.any(sim.ht[: sim.n_pairs] != 0.0, axis=1)
     parts = sim.domain.allgather((keys[touching], sim.ht[: sim.n_pairs][touching]))
     keys = np.concatenate([p[0] for p in parts])

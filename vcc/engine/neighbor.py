@@ -17,6 +17,8 @@ import math
 import numpy as np
 from numba import njit
 
+from domain.rotation import COPY_SHIFT, quarters_of, turn_xy
+
 
 @njit(cache=True, error_model="numpy")
 def build_pairs(x, shift, radius, gid, cls, class_rmax, n_local, n_total, ghost_owner, skin, pair_p, pair_q):
@@ -156,10 +158,33 @@ def _has_bits(value):
     return value != 0.0 or math.copysign(1.0, value) < 0.0
 
 
+@njit(cache=True, error_model="numpy", inline="always")
+def _key(pair_p, pair_q, k, gid, copy, order):
+    """(key, copy of the lower-id row) of pair k: (gid_lo << 32) | (copy difference << COPY_SHIFT) | gid_hi.
+
+    The copy difference (domain.rotation: 0 without rotational periodicity) tells apart the contacts of one
+    grain with several copies of another (near the axis of a wedge); the history is stored turned back by the
+    lower-id row's copy, so that the same contact seen from another copy (the other partner's rank, after a
+    re-entry) finds it."""
+    i = pair_p[k]
+    j = pair_q[k]
+    a = gid[i]
+    b = gid[j]
+    if a > b:
+        a, b = b, a
+        i, j = j, i
+    c = 0
+    dc = 0
+    if order > 1:
+        c = copy[i]
+        dc = (copy[j] - c) % order
+    return (a << 32) | (dc << COPY_SHIFT) | b, c
+
+
 @njit(cache=True, error_model="numpy")
-def contact_history(pair_p, pair_q, n_pairs, gid, ht, hr):
+def contact_history(pair_p, pair_q, n_pairs, gid, copy, order, ht, hr):
     """(keys, ht, hr) of the pairs whose history is not all zero, sorted by key: the contacts a rebuild must
-    carry over.
+    carry over (the vectors in the frame of the lower-id partner's copy 0: _key).
 
     A pair without history would start from zero anyway; leaving it out (~30 % of the candidate pairs in a
     dense packing) shrinks what a rebuild holds twice and what migrates between ranks. Sorted here, while the
@@ -172,34 +197,36 @@ def contact_history(pair_p, pair_q, n_pairs, gid, ht, hr):
             m += 1
     keys = np.empty(m, np.int64)
     rows = np.empty(m, np.int64)
+    turn = np.zeros(m, np.int64)
     m = 0
     for k in range(n_pairs):
         if (_has_bits(ht[k, 0]) or _has_bits(ht[k, 1]) or _has_bits(ht[k, 2]) or _has_bits(hr[k, 0])
                 or _has_bits(hr[k, 1]) or _has_bits(hr[k, 2])):
-            a = gid[pair_p[k]]
-            b = gid[pair_q[k]]
-            if a > b:
-                a, b = b, a
-            keys[m] = (a << 32) | b
+            keys[m], c = _key(pair_p, pair_q, k, gid, copy, order)
+            turn[m] = (order - c) % order if order > 1 else 0
             rows[m] = k
             m += 1
-    order = np.argsort(keys)
+    order_ = np.argsort(keys)
     out_k = np.empty(m, np.int64)
     out_t = np.empty((m, 3))
     out_r = np.empty((m, 3))
     for s in range(m):
-        k = rows[order[s]]
-        out_k[s] = keys[order[s]]
+        k = rows[order_[s]]
+        out_k[s] = keys[order_[s]]
         for d in range(3):
             out_t[s, d] = ht[k, d]
             out_r[s, d] = hr[k, d]
+        q = quarters_of(turn[order_[s]], order) if order > 1 else 0
+        if q:
+            out_t[s, 0], out_t[s, 1] = turn_xy(out_t[s, 0], out_t[s, 1], q)
+            out_r[s, 0], out_r[s, 1] = turn_xy(out_r[s, 0], out_r[s, 1], q)
     return out_k, out_t, out_r
 
 
 @njit(cache=True, error_model="numpy")
-def carry_history(old_keys, old_ht, old_hr, pair_p, pair_q, n_pairs, gid, new_ht, new_hr):
+def carry_history(old_keys, old_ht, old_hr, pair_p, pair_q, n_pairs, gid, copy, order, new_ht, new_hr):
     """transfer_history onto the list (pair_p, pair_q), its keys made on the fly rather than stored; old keys
-    already sorted (contact_history) are used as they are."""
+    already sorted (contact_history) are used as they are; the vectors turned into each pair's frame."""
     n_old = old_keys.shape[0]
     ordered = True
     for s in range(1, n_old):
@@ -207,21 +234,21 @@ def carry_history(old_keys, old_ht, old_hr, pair_p, pair_q, n_pairs, gid, new_ht
             ordered = False
             break
     if not ordered:   # history that migrated between ranks or came from a checkpoint
-        order = np.argsort(old_keys)
-        old_keys = old_keys[order]
-        old_ht = old_ht[order]
-        old_hr = old_hr[order]
+        order_ = np.argsort(old_keys)
+        old_keys = old_keys[order_]
+        old_ht = old_ht[order_]
+        old_hr = old_hr[order_]
     for k in range(n_pairs):
-        a = gid[pair_p[k]]
-        b = gid[pair_q[k]]
-        if a > b:
-            a, b = b, a
-        key = (a << 32) | b
+        key, c = _key(pair_p, pair_q, k, gid, copy, order)
         s = np.searchsorted(old_keys, key)
         if s < n_old and old_keys[s] == key:
             for d in range(3):
                 new_ht[k, d] = old_ht[s, d]
                 new_hr[k, d] = old_hr[s, d]
+            q = quarters_of(c, order) if order > 1 else 0
+            if q:
+                new_ht[k, 0], new_ht[k, 1] = turn_xy(new_ht[k, 0], new_ht[k, 1], q)
+                new_hr[k, 0], new_hr[k, 1] = turn_xy(new_hr[k, 0], new_hr[k, 1], q)
         else:
             for d in range(3):
                 new_ht[k, d] = 0.0
@@ -229,16 +256,28 @@ def carry_history(old_keys, old_ht, old_hr, pair_p, pair_q, n_pairs, gid, new_ht
 
 
 @njit(cache=True, error_model="numpy")
-def pair_keys(pair_p, pair_q, n_pairs, gid):
-    """Key of each pair from its two global ids, (smaller << 32) | larger."""
+def pair_keys(pair_p, pair_q, n_pairs, gid, copy, order):
+    """Key of each pair (_key: the two global ids and, rotationally periodic, the copies' difference)."""
     keys = np.empty(n_pairs, np.int64)
     for k in range(n_pairs):
-        a = gid[pair_p[k]]
-        b = gid[pair_q[k]]
-        if a > b:
-            a, b = b, a
-        keys[k] = (a << 32) | b
+        keys[k], _ = _key(pair_p, pair_q, k, gid, copy, order)
     return keys
+
+
+@njit(cache=True, error_model="numpy")
+def canonical_history(pair_p, pair_q, n_pairs, gid, copy, order, ht, hr):
+    """Copies of ht, hr [n_pairs] turned into the frame of each pair's lower-id partner's copy 0 (_key): the
+    form a checkpoint stores."""
+    out_t = ht[:n_pairs].copy()
+    out_r = hr[:n_pairs].copy()
+    if order > 1:
+        for k in range(n_pairs):
+            _, c = _key(pair_p, pair_q, k, gid, copy, order)
+            q = quarters_of((order - c) % order, order)
+            if q:
+                out_t[k, 0], out_t[k, 1] = turn_xy(out_t[k, 0], out_t[k, 1], q)
+                out_r[k, 0], out_r[k, 1] = turn_xy(out_r[k, 0], out_r[k, 1], q)
+    return out_t, out_r
 
 
 @njit(cache=True, error_model="numpy")

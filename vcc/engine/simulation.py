@@ -10,6 +10,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from domain import Box, SerialDomain
+from domain.rotation import COPY_SHIFT, KEY_GID_MASK, check_order
 
 from vcc.engine.cell import cell_ghosts, cell_lengths_after, image_index, kick_cell, remap_velocity, wrap_cell
 from vcc.engine.contact import ContactModel, LinearSpring, RollingResistance, ViscousDamping
@@ -30,6 +31,7 @@ from vcc.engine.walls import CylinderWall, PlaneWall, Wall, WallReading
 
 # the rotation modes, the one table (vcc.analysis.shape and the chamber job check names against it)
 ROTATION_MODES = {"free": ROT_FREE, "fixed": ROT_FIXED, "resisted": ROT_RESISTED}
+_NO_COPY = np.zeros(1, np.int64)   # the copy index without rotational periodicity (not read)
 _NO_RATE = np.zeros(3)     # the velocity gradient of a box that does not deform [1/s]
 _NO_ENERGY = np.zeros(E_SIZE, np.int64)     # what the force kernels add to when the ledger is off (nothing)
 _NO_WALL_ENERGY = np.zeros((1, E_SIZE), np.int64)
@@ -79,17 +81,25 @@ class Simulation:
     def __init__(self, particles: Particles, contact: ContactModel, settings: RunSettings,
                  walls: tuple[Wall, ...] = (), box: Box | None = None, wall_contact: ContactModel | None = None,
                  domain=None, verbose: bool = True, failure_path: str | None = "vcc_failure.h5",
-                 distributed: bool = False, crushing: CrushingModel | None = None, energy: bool = False):
+                 distributed: bool = False, crushing: CrushingModel | None = None, energy: bool = False,
+                 rotational_order: int = 1):
         """``particles``: every particle, the same on every rank; or, with ``distributed``, this rank's disjoint
         part of them (a restart reading its slice of a checkpoint: memory O(N/P)), the global figures (sizes,
         masses, count) then coming from reductions over the ranks. ``crushing``: grain crushing
         (vcc.engine.crushing; off by default, see set_crushing). ``energy``: keep the energy ledger from the
-        start (vcc.engine.energy; off by default: it costs time, see start_energy_accounting)."""
+        start (vcc.engine.energy; off by default: it costs time, see start_energy_accounting).
+        ``rotational_order`` n (1, 2, 4): the particles fill the wedge of 2 pi / n about the z axis, periodic
+        under turns of 2 pi / n (domain.rotation; a chamber sector without symmetry planes)."""
         self.settings = settings
         self.contact = contact
         self.walls = list(walls)
         self.box = box
         self.domain = domain if domain is not None else SerialDomain(box)
+        self.order = check_order(rotational_order)
+        if self.order > 1 and box is not None and any(box.periodic):
+            raise ValueError(f"rotational_order = {rotational_order} is not allowed with a periodic box: a wedge "
+                             "is periodic about the z axis only")
+        self.domain.set_rotation(self.order)
         self.verbose = verbose and self.domain.rank == 0
         self.failure_path = failure_path
         rot = ROTATION_MODES[settings.rotation]
@@ -133,6 +143,9 @@ class Simulation:
         n_global = int(self.domain.sum_int(np.array([n], np.int64))[0]) if distributed else n
         if n_global == 0:
             raise ValueError("Particles has no particle: at least one is needed")
+        if self.order > 1 and high(particles.gid) > KEY_GID_MASK:
+            raise ValueError(f"Particles.gid up to {int(high(particles.gid))} is not allowed with rotational_order "
+                             f"{self.order}: global ids must stay below 2^{COPY_SHIFT} (contact-history keys)")
         r_min, r_max = low(particles.radius), high(particles.radius)
         self.skin = settings.skin if settings.skin is not None else 0.2 * r_min
         self._size_dependent(r_min, r_max)
@@ -461,7 +474,8 @@ class Simulation:
             raise SimulationError(f"step {self.step_count}: crushing {len(parents)} grains would need global ids "
                                   f"beyond {GID_LIMIT - 1}", self.step_count, list(parents[:20]), None)
         first = top + 1 + N_FRAGMENTS * np.searchsorted(parents, s.gid[rows]).astype(np.int64)
-        history = contact_history(self.pair_p, self.pair_q, self.n_pairs, s.gid, self.ht, self.hr)
+        history = contact_history(self.pair_p, self.pair_q, self.n_pairs, s.gid, self.copy_index(), self.order,
+                                      self.ht, self.hr)
         split_rows(s, rows, first, m.seed)
         n = s.n_local
         ext = self.domain.max_array(np.array([-s.radius[:n].min(initial=np.inf), s.radius[:n].max(initial=0.0),
@@ -492,7 +506,8 @@ class Simulation:
             self.energy.prev_valid = False    # rows may move: the kept half-step velocities no longer match
         if history is None:
             # only the pairs in contact carry history: the rest start from zero in any case
-            history = contact_history(self.pair_p, self.pair_q, self.n_pairs, s.gid, self.ht, self.hr)
+            history = contact_history(self.pair_p, self.pair_q, self.n_pairs, s.gid, self.copy_index(), self.order,
+                                      self.ht, self.hr)
         self.ht = self.hr = None   # peak memory is at rebuilds: drop what is no longer needed as early as possible
         # rows are permuted for memory locality: address particles by global id (sim.ordered), not by row
         if self.settings.sort_every and s.n_local >= self.settings.sort_min_particles \
@@ -534,7 +549,7 @@ class Simulation:
         self.n_owned_pairs = owned_first(pp, pq, count, s.n_local)
         ht = np.empty((count, 3))
         hr = np.empty((count, 3))
-        carry_history(old_keys, old_ht, old_hr, pp, pq, count, s.gid, ht, hr)
+        carry_history(old_keys, old_ht, old_hr, pp, pq, count, s.gid, self.copy_index(), self.order, ht, hr)
         del history, old_keys, old_ht, old_hr
         self.pair_p, self.pair_q, self.ht, self.hr, self.n_pairs = pp, pq, ht, hr, count
         if wrap_positions:
@@ -547,6 +562,16 @@ class Simulation:
         t3 = time.perf_counter()
         self.phase_seconds["halo"] += t2 - t1
         self.phase_seconds["neighbor"] += (t1 - t0) + (t3 - t2)
+
+    def copy_index(self) -> np.ndarray:
+        """The copy of its grain each row stands for (domain.rotation): its turn count, plus a rotational
+        image's steps; a one-element zero without rotational periodicity (the kernels do not read it then)."""
+        s = self.state
+        if self.order == 1:
+            return _NO_COPY
+        c = s.turns[: s.n_total].astype(np.int64)
+        c[s.n_local:] += self.domain.ghost_turn[: s.n_ghost]
+        return c % self.order
 
     def _set_quanta(self, inv_q: np.ndarray) -> None:
         """Inverse force quanta [1/N] of the owned particles, and their inverse torque quanta [1/(N m)]

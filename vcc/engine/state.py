@@ -40,25 +40,26 @@ class Field:
     roles: frozenset
     doc: str
     per_wall: bool = False  # one row of ``shape`` per wall (wall contact history)
+    vector: bool = False    # a vector in the lab frame: turned with the particle when a wedge re-entry turns it
 
     def trailing(self, n_walls: int = 0) -> tuple:
         """Trailing shape of the array for ``n_walls`` walls."""
         return ((n_walls,) if self.per_wall else ()) + tuple(self.shape)
 
 
-def _f(name, dtype, shape, unit, roles, doc, per_wall=False):
+def _f(name, dtype, shape, unit, roles, doc, per_wall=False, vector=False):
     bad = set(roles) - set(ROLES)
     if bad:
         raise ValueError(f"field {name!r}: roles {sorted(bad)} are not allowed: {ROLES}")
-    return Field(name, dtype, shape, unit, frozenset(roles), doc, per_wall)
+    return Field(name, dtype, shape, unit, frozenset(roles), doc, per_wall, vector)
 
 
 _ALL = (GHOST, MIGRATE, RESTART, SNAPSHOT)
 SCHEMA = (
     _f("gid", np.int64, (), "1", _ALL, "global id"),
     _f("x", np.float64, (3,), "m", (MIGRATE, RESTART, SNAPSHOT), "position"),
-    _f("v", np.float64, (3,), "m/s", (MIGRATE, RESTART, SNAPSHOT), "velocity"),
-    _f("w", np.float64, (3,), "rad/s", (MIGRATE, RESTART), "angular velocity"),
+    _f("v", np.float64, (3,), "m/s", (MIGRATE, RESTART, SNAPSHOT), "velocity", vector=True),
+    _f("w", np.float64, (3,), "rad/s", (MIGRATE, RESTART), "angular velocity", vector=True),
     _f("radius", np.float64, (), "m", _ALL, "radius"),
     _f("mass", np.float64, (), "kg", (GHOST, MIGRATE, RESTART), "mass (after density scaling)"),
     _f("inertia", np.float64, (), "kg m^2", (GHOST, MIGRATE, RESTART), "moment of inertia (after density scaling)"),
@@ -67,17 +68,21 @@ SCHEMA = (
     _f("zone", np.int32, (), "1", _ALL, "multi-scale zone tag"),
     _f("shift", np.float64, (3,), "m", (), "ghost image shift (zero for owned rows)"),
     _f("x0", np.float64, (3,), "m", (MIGRATE, RESTART),
-       "position at the last neighbour build (the next build comes at the same step after a restart)"),
+       "position at the last neighbour build (the next build comes at the same step after a restart)", vector=True),
     _f("rotation", np.float64, (3,), "rad", (MIGRATE, RESTART, SNAPSHOT),
-       "accumulated rotation vector, the integral of w dt"),
+       "accumulated rotation vector, the integral of w dt", vector=True),
     _f("f_int", np.int64, (3,), "force quantum of the particle (see vcc/forces.py)", (RESTART,),
-       "contact force of the last evaluation, fixed point (the first half kick after a restart uses it)"),
+       "contact force of the last evaluation, fixed point (the first half kick after a restart uses it)",
+       vector=True),
     _f("t_int", np.int64, (3,), "torque quantum of the particle (force quantum x radius)", (RESTART,),
-       "contact torque of the last evaluation, fixed point"),
+       "contact torque of the last evaluation, fixed point", vector=True),
     _f("wall_ht", np.float64, (3,), "m", (MIGRATE, RESTART), "wall contact history: tangential spring",
-       per_wall=True),
+       per_wall=True, vector=True),
     _f("wall_hr", np.float64, (3,), "N m", (MIGRATE, RESTART), "wall contact history: rolling moment",
-       per_wall=True),
+       per_wall=True, vector=True),
+    _f("turns", np.int32, (), "1", (GHOST, MIGRATE, RESTART),
+       "steps of 2 pi / order a rotationally periodic run turned the particle by on re-entering its wedge, mod "
+       "order: the copy of the grain this row stands for (domain.rotation; 0 without rotational periodicity)"),
 )
 FIELDS = {f.name: f for f in SCHEMA}
 
@@ -100,6 +105,8 @@ class ParticleState:
     # what the domain copies and moves (read by domain/, which cannot import this module)
     ghost_fields = fields_with(GHOST)
     migrate_fields = fields_with(MIGRATE)
+    # the lab-frame vectors a wedge re-entry turns with the particle (domain.rotation.turn_particles)
+    turn_fields = tuple(f.name for f in SCHEMA if f.vector)
 
     def __init__(self, capacity: int = 16, n_walls: int = 0):
         self.capacity = 0

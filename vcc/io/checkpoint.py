@@ -52,7 +52,8 @@ import numpy as np
 from domain import Box, make_domain
 
 from vcc import __version__
-from vcc.engine.neighbor import pair_keys
+from domain.rotation import KEY_GID_MASK
+from vcc.engine.neighbor import canonical_history, pair_keys
 from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.state import FIELDS as STATE_FIELDS
@@ -66,9 +67,9 @@ VERSION = 1
 # per-particle datasets: the restart fields of the one schema (per-wall ones have (n_walls,) + shape)
 PARTICLE_FIELDS = fields_with(RESTART)
 # datasets added after version 1 files were first written: absent means zero
-OPTIONAL_DATASETS = {"particles/rotation"}
-CONTACT_FIELDS = {"key": ((), np.int64, "1: (gid_lo << 32) | gid_hi"), "ht": ((3,), np.float64, "m"),
-                  "hr": ((3,), np.float64, "N m")}
+OPTIONAL_DATASETS = {"particles/rotation", "particles/turns"}
+CONTACT_FIELDS = {"key": ((), np.int64, "1: (gid_lo << 32) | (copy difference << 29) | gid_hi"),
+                  "ht": ((3,), np.float64, "m"), "hr": ((3,), np.float64, "N m")}
 
 
 # ---------------------------------------------------------------------------------------------- writing
@@ -169,8 +170,11 @@ def _local_part(sim) -> dict:
     order = np.argsort(s.gid[:n], kind="stable")
     part = {name: np.ascontiguousarray(getattr(s, name)[:n][order]) for name in PARTICLE_FIELDS}
     m = sim.n_pairs
-    keys = pair_keys(sim.pair_p, sim.pair_q, m, s.gid)
-    ht, hr = sim.ht[:m], sim.hr[:m]
+    copy = sim.copy_index()
+    keys = pair_keys(sim.pair_p, sim.pair_q, m, s.gid, copy, sim.order)
+    # stored in the lower-id partner's copy-0 frame (vcc.engine.neighbor): the same pair seen from another copy
+    # (rotationally periodic runs) is then one row; without rotational periodicity these are ht and hr
+    ht, hr = canonical_history(sim.pair_p, sim.pair_q, m, s.gid, copy, sim.order, sim.ht, sim.hr)
     # bitwise test: -0.0 is kept (a rebuild would give +0.0)
     live = (ht.view(np.int64) != 0).any(axis=1) | (hr.view(np.int64) != 0).any(axis=1)
     keys, ht, hr = keys[live], ht[live], hr[live]
@@ -383,6 +387,8 @@ def _write_attrs(sim, f, n_particles: int, n_pairs: int, stage: dict | None = No
         a["box_hi"] = np.asarray(sim.box.hi, float)
         a["box_periodic"] = np.asarray(sim.box.periodic, np.int8)
         a["box_unit"] = "m"
+    # the wedge of 2 pi / order the particles fill, periodic under its turns (domain.rotation); absent: 1
+    a["rotational_order"] = int(sim.order)
     a["vcc_version"] = __version__
     g = f.create_group("walls")
     for k, rec in enumerate(walls):
@@ -484,7 +490,7 @@ class Checkpoint:
             return (mine[i] == g) if len(mine) else np.zeros(len(g), bool)
 
         def select(keys, ht, hr):
-            sel = member(keys >> 32) | member(keys & 0xFFFFFFFF)
+            sel = member(keys >> 32) | member(keys & KEY_GID_MASK)
             return keys[sel], ht[sel], hr[sel]
 
         if self.contacts is not None:
@@ -505,6 +511,11 @@ class Checkpoint:
         kw = dict(self.settings)
         kw["gravity"] = tuple(kw.get("gravity", (0.0, 0.0, 0.0)))
         return RunSettings(**{k: v for k, v in kw.items() if k in RunSettings.__dataclass_fields__})
+
+    @property
+    def rotational_order(self) -> int:
+        """The run's rotational periodicity (domain.rotation): 1 in files written before it existed."""
+        return int(self.attrs.get("rotational_order", 1))
 
     def make_box(self):
         if self.box is None:
@@ -737,7 +748,12 @@ def restart(path, contact, settings=None, walls=None, box=None, domain=None, *, 
     build = dataclasses.replace(settings, max_initial_overlap=math.inf)
     n, rank, size = len(ck), domain.rank, domain.size
     part = ck.make_particles(settings.density_scale, rows=ck.block(rank * n // size, (rank + 1) * n // size))
-    sim = Simulation(part, contact, build, walls=walls, box=box, domain=domain, distributed=True, **kw)
+    order = kw.pop("rotational_order", ck.rotational_order)
+    if order != ck.rotational_order:
+        raise ValueError(f"restart from {ck.path}: rotational_order = {order!r} is not allowed: the checkpointed run "
+                         f"has {ck.rotational_order} (a wedge cannot be continued as another)")
+    sim = Simulation(part, contact, build, walls=walls, box=box, domain=domain, distributed=True,
+                     rotational_order=order, **kw)
     del part
     sim.settings = settings
     if sim.wall_params.shape != ck.wall_params.shape or not np.array_equal(sim.wall_params, ck.wall_params):
