@@ -75,7 +75,12 @@ def test_sector_grains_stay_in_their_quadrant(consolidated):
     out, proc = consolidated
     state = ck.read_checkpoint(str(out / "mini_sector_consolidated.h5"))
     x = state.particles["x"]
-    r = state.particles["radius"]
-    assert (x[:, 0] > -0.05 * r).all() and (x[:, 1] > -0.05 * r).all()   # symmetry planes x = 0, y = 0 hold
+    # the default sector faces are rotationally periodic (domain.rotation): no symmetry-plane walls, and grains
+    # that crossed a face came back through the other, turned (within half a skin of the last neighbour build)
+    assert state.rotational_order == 4
+    assert not any(w["name"].startswith("sym_") for w in state.walls)
+    half_skin = 0.5 * float(state.settings["skin"] or 0.2 * state.particles["radius"].min())
+    assert (x[:, 0] > -half_skin).all() and (x[:, 1] > -half_skin).all()
+    assert (state.particles["turns"] != 0).any(), "some grain must have crossed a face during consolidation"
     mu_r = state.particles["mu_r"]
     assert mu_r.min() > 0.19 and mu_r.std() > 0.05        # per-grain rolling friction from Hostun sphericity

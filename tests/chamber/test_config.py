@@ -344,10 +344,17 @@ def test_warnings_for_legal_but_unlike_the_lab():
     job = C.loads_job(with_line("zones", "factors = [40, 50, 90]"))
     assert any("grains touch the cone tip" in w for w in job.report.warnings)
     assert C.loads_job(MINIMAL).report.warnings == ()
-    # a sector: its rigid symmetry planes' loose corner lies on the cone's path (studies/sector_check)
-    for deg in (90, 180):
-        job = C.loads_job(with_line("chamber", f'sector = "{deg} deg"'))
+    # a sector with symmetry planes: their rigid corner lies loose on the cone's path (studies/sector_check);
+    # with periodic faces (the default) no warning, and the run is periodic under the sector's turns
+    for deg, order in ((90, 4), (180, 2)):
+        job = C.loads_job(with_line("chamber", f'sector = "{deg} deg"\nsector_boundary = "planes"'))
         assert any(f"chamber.sector = {deg} deg" in w and "biased low" in w for w in job.report.warnings)
+        assert job.chamber.rotational_order == 1
+        job = C.loads_job(with_line("chamber", f'sector = "{deg} deg"'))
+        assert job.chamber.sector_boundary == "periodic" and job.chamber.rotational_order == order
+        assert not any("biased low" in w for w in job.report.warnings)
+    raises_key(lambda: C.loads_job(with_line("chamber", 'sector_boundary = "mirror"')),
+               "chamber.sector_boundary", "periodic")
 
 
 def test_dataclasses_check_their_fields():

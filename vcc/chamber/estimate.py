@@ -253,7 +253,9 @@ def format_estimate(est: Estimate, job: Job | None = None) -> str:
     if job is not None:
         ch, bd, cn = job.chamber, job.boundary, job.cone
         L.append(f"job {est.job_name}: valid")
-        L.append(f"  chamber D {ch.diameter:g} m x H {ch.height:g} m, sector {math.degrees(ch.sector):g} deg; "
+        faces = "" if ch.rotational_order == 1 and ch.sector_boundary == "periodic" else \
+            f" ({'periodic faces' if ch.sector_boundary == 'periodic' else 'symmetry planes'})"
+        L.append(f"  chamber D {ch.diameter:g} m x H {ch.height:g} m, sector {math.degrees(ch.sector):g} deg{faces}; "
                  f"{bd.bc} ({', '.join(_bc_words(bd.bc))}), sigma_v/sigma_h = {bd.sigma_v / 1e3:g}/"
                  f"{bd.sigma_h / 1e3:g} kPa (K = {bd.K:.3g})")
         L.append(f"  cone {cn.diameter * 1e3:g} mm, {math.degrees(cn.apex_angle):g} deg, {cn.velocity:g} m/s to "
@@ -303,7 +305,7 @@ def specimen_spec(job: Job) -> SpecimenSpec:
     return SpecimenSpec(chamber_radius=0.5 * job.chamber.diameter, height=job.chamber.height,
                         zones=job.multiscale_zones(), gsd=job.sand.distribution, porosity=job.sand.target_porosity,
                         density=job.sand.density, sector=job.chamber.sector, seed=job.run.seed,
-                        transition_ratio=job.zones.transition_ratio)
+                        transition_ratio=job.zones.transition_ratio, sector_boundary=job.chamber.sector_boundary)
 
 
 def time_step_contacts(job: Job) -> dict:

@@ -2,7 +2,7 @@
 
 A job file (``jobs/*.toml``) has a top-level ``name`` and ``description`` and one table per section::
 
-    [chamber]        diameter, height, sector
+    [chamber]        diameter, height, sector, sector_boundary
     [sand]           gsd, density, emin, emax, relative_density | porosity
     [zones]          outer_radii, factors, min_particles_across
     [shape]          rotation, sphericity, mu_r, law_a, law_b, size_correlation
@@ -47,6 +47,7 @@ import tomllib
 from dataclasses import MISSING, dataclass, field, replace
 from pathlib import Path
 import scaling
+from domain.rotation import order_of_sector
 
 from vcc.analysis import shape as sh
 from vcc.analysis.shape import PRESETS, RollingFrictionLaw
@@ -117,12 +118,17 @@ from vcc.units import DIMENSIONS, JobError, _bad, format_quantity, parse_quantit
 @dataclass(frozen=True)
 class Chamber(_Section):
     """Cylindrical chamber; the cone goes down its axis. ``sector``: model the full cylinder (2 pi) or a
-    half (pi) or quarter (pi/2) of it, cut by frictionless symmetry planes through the axis."""
+    half (pi) or quarter (pi/2) of it; ``sector_boundary``: the sector's faces are rotationally periodic
+    (each the other's image: the sector is one of 2 pi / sector identical copies, domain.rotation) or rigid
+    frictionless symmetry planes (which leave a loose corner on the axis, studies/sector_check)."""
 
     SECTION = "chamber"
     diameter: float = _f("length", doc="chamber diameter [m]", gt=0.0)
     height: float = _f("length", doc="specimen height [m]", gt=0.0)
     sector: float = _f("angle", 2.0 * math.pi, doc="modelled sector, 360, 180 or 90 deg [rad]")
+    sector_boundary: str = _f("str", "periodic", doc="a sector's faces: 'periodic' (each the other's turned "
+                              "image) or 'planes' (rigid frictionless symmetry planes)",
+                              choices=("periodic", "planes"))
 
     def _check(self):
         deg = math.degrees(self.sector)
@@ -137,6 +143,13 @@ class Chamber(_Section):
     def sector_fraction(self) -> float:
         """Modelled fraction of the full cylinder [-]."""
         return self.sector / (2.0 * math.pi)
+
+    @property
+    def rotational_order(self) -> int:
+        """The run's rotational periodicity (domain.rotation): 2 pi / sector for a periodic sector, else 1."""
+        if self.sector_boundary != "periodic":
+            return 1
+        return order_of_sector(self.sector)
 
 
 @dataclass(frozen=True)
@@ -587,16 +600,17 @@ class Job:
                        f"largest grain of the outer zone ({dmax_out:.4g} m): at most "
                        f"{int(self.chamber.height // dmax_out)} rings for chamber.height = {self.chamber.height:g} m")
         # sectors: the zones must hold at least a grain across the sector's narrowest annulus arc (always true
-        # for 90 deg and more when the radial check passes). Their rigid symmetry planes meet on the cone's
-        # axis and leave a loose corner along the cone's path (studies/sector_check/full_size_plane_layer):
-        # said before anyone compares a sector's qc with a chamber's
-        if self.chamber.sector < 2.0 * math.pi * (1.0 - 1e-9):
-            warnings.append(f"chamber.sector = {math.degrees(self.chamber.sector):g} deg: the symmetry planes are "
-                            "rigid frictionless walls; where they meet on the cone's axis the packing is loose "
-                            "(full-size 90 deg specimen: n 0.54 / 0.45 / 0.42 within 10 / 20 / 30 mm of the axis "
-                            "against 0.37-0.39 in the 360 deg chamber), on the cone's path: qc may be biased low "
-                            "(sector against 360 deg: small chamber -14 % at 1.4 sigma, full size -5 % at 0.6 sigma); "
-                            "use '360 deg' for results compared with the lab")
+        # for 90 deg and more when the radial check passes). Rigid symmetry planes meet on the cone's axis and
+        # leave a loose corner along the cone's path (studies/sector_check/full_size_plane_layer): said before
+        # anyone compares such a sector's qc with a chamber's
+        if self.chamber.sector < 2.0 * math.pi * (1.0 - 1e-9) and self.chamber.sector_boundary == "planes":
+            warnings.append(f"chamber.sector = {math.degrees(self.chamber.sector):g} deg with sector_boundary = "
+                            "'planes': the symmetry planes are rigid frictionless walls; where they meet on the "
+                            "cone's axis the packing is loose (full-size 90 deg specimen: n 0.54 / 0.45 / 0.42 "
+                            "within 10 / 20 / 30 mm of the axis against 0.37-0.39 in the 360 deg chamber), on the "
+                            "cone's path: qc may be biased low (sector against 360 deg: small chamber -14 % at "
+                            "1.4 sigma, full size -5 % at 0.6 sigma); use sector_boundary = 'periodic' or "
+                            "'360 deg' for results compared with the lab")
         # penetration depth
         if not self.cone.depth < self.chamber.height:
             raise _bad("cone.depth", format_quantity(self.cone.depth, "length"),

@@ -153,8 +153,9 @@ def scaleout(job: Job, ranks: int, costs: dict | None = None, sample=None) -> Sc
                                                           skin)
     thin = int((ratio < 1.0).sum())
     best = largest_feasible_ranks(x, radius, np.ones(n), skin, ranks - 1) if thin else None
-    n_walls = 2 + job.boundary.rings + (1 if job.chamber.sector_fraction <= 0.5 else 0) + \
-        (1 if job.chamber.sector_fraction <= 0.25 else 0) + 3      # plates, rings, symmetry planes, cone
+    planes = job.chamber.sector_boundary == "planes"
+    n_walls = 2 + job.boundary.rings + (1 if planes and job.chamber.sector_fraction <= 0.5 else 0) + \
+        (1 if planes and job.chamber.sector_fraction <= 0.25 else 0) + 3      # plates, rings, symmetry planes, cone
     t = _step_seconds(plan.owned, plan.ghosts, plan.sent, plan.messages, plan.pairs, plan.halo_bytes, ranks,
                       n_walls, c)
     t1 = float(_step_seconds(np.array([n]), 0, 0, 0, np.array([len(pi)]), 0, 1, n_walls, c)[0])

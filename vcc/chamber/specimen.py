@@ -24,6 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from domain.rotation import order_of_sector
 from scaling import GradedZones, MultiScaleZones, graded_zones, porosity_by_zone, sample_specimen_radii
 
 from vcc.chamber.density import specimen_porosity
@@ -52,9 +53,10 @@ class SpecimenSpec:
     gsd: object                    # scaling.GrainSizeDistribution (unscaled)
     porosity: float                # target porosity n [-]
     density: float = 2500.0        # grain density [kg/m^3]
-    sector: float = FULL_CIRCLE    # 2 pi, pi or pi/2 [rad] (planar frictionless symmetry walls)
+    sector: float = FULL_CIRCLE    # 2 pi, pi or pi/2 [rad]
     seed: int = 1
     transition_ratio: float | None = TRANSITION_RATIO   # largest factor step between grains [-] (None: sharp)
+    sector_boundary: str = "periodic"   # a sector's faces: 'periodic' (domain.rotation) or 'planes' (walls)
 
     def __post_init__(self):
         for name in ("chamber_radius", "height", "density"):
@@ -69,9 +71,17 @@ class SpecimenSpec:
         if tr is not None and not (isinstance(tr, (int, float)) and math.isfinite(tr) and tr > 1.0):
             raise ValueError(f"SpecimenSpec.transition_ratio = {tr!r} is not allowed: a factor ratio > 1, or None "
                              "(sharp steps between zones)")
+        if self.sector_boundary not in ("periodic", "planes"):
+            raise ValueError(f"SpecimenSpec.sector_boundary = {self.sector_boundary!r} is not allowed: 'periodic' "
+                             "or 'planes'")
         if not any(isinstance(self.sector, (int, float)) and abs(self.sector - s) <= 1e-12 * s for s in SECTORS):
             raise ValueError(f"SpecimenSpec.sector = {self.sector!r} is not allowed: one of 2 pi, pi, pi/2 [rad] "
                              "(360, 180, 90 deg)")
+
+    @property
+    def rotational_order(self) -> int:
+        """2 pi / sector for a periodic sector (domain.rotation), else 1."""
+        return order_of_sector(self.sector) if self.sector_boundary == "periodic" else 1
 
     @property
     def graded(self) -> GradedZones:
@@ -94,7 +104,8 @@ def specimen_radii(spec: SpecimenSpec) -> np.ndarray:
 
 def specimen_walls(spec: SpecimenSpec, n_rings: int = 1):
     """The chamber's walls (vcc.chamber.walls.chamber_walls) around ``spec``: plates at 0 and its height."""
-    return chamber_walls(spec.chamber_radius, 0.0, spec.height, n_rings, spec.sector)
+    return chamber_walls(spec.chamber_radius, 0.0, spec.height, n_rings, spec.sector,
+                         planes=spec.sector_boundary == "planes")
 
 
 def _in_sector(x, sector, margin=0.0):
@@ -281,7 +292,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
         loose = SpecimenSpec(spec.chamber_radius * stretch, spec.height * stretch,
                              MultiScaleZones(tuple(type(z)(z.outer_radius * stretch, z.factor) for z in graded.zones),
                                              graded.centre), spec.gsd, spec.porosity, spec.density, spec.sector,
-                             spec.seed, transition_ratio=None)
+                             spec.seed, transition_ratio=None, sector_boundary=spec.sector_boundary)
         shrink = start_shrink(loose, radii, zone)
         x = random_positions(loose, radii * shrink, zone, rng)
         walls = specimen_walls(loose, n_rings)
@@ -296,7 +307,8 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
         v = np.zeros_like(x)
         psi, mu_r = (1.0, 0.0) if shape is None else shape(2.0 * radii, rng)
         parts = Particles(x=x, radius=radii * shrink, density=spec.density, zone=zone, v=v, psi=psi, mu_r=mu_r)
-        sim = Simulation(parts, probe, settings, walls=walls, wall_contact=wc, domain=domain, verbose=verbose)
+        sim = Simulation(parts, probe, settings, walls=walls, wall_contact=wc, domain=domain, verbose=verbose,
+                         rotational_order=spec.rotational_order)
         log = []
         total = 1.0 / shrink
         phase, counters = "expand", {"grown": 1.0, "k": 0, "stalled": 0}

@@ -65,9 +65,10 @@ def sector_fraction(sector: float) -> float:
 
 
 def chamber_walls(radius: float, z0: float, z1: float, n_rings: int = 1, sector: float = FULL_CIRCLE,
-                  friction: Optional[float] = None) -> list:
+                  friction: Optional[float] = None, planes: bool = True) -> list:
     """[bottom, top, ring0 .. ring{n-1}, (sym_y), (sym_x)] of a chamber of ``radius`` [m] on the z axis between
-    the plates at z0 < z1 [m]; ``sector`` [rad]: 2 pi, or pi (the symmetry plane y = 0) or pi/2 (and x = 0).
+    the plates at z0 < z1 [m]; ``sector`` [rad]: 2 pi, or pi (the symmetry plane y = 0) or pi/2 (and x = 0);
+    ``planes``: a sector's symmetry planes (False: its faces are rotationally periodic, domain.rotation).
     Ring k spans [z_k, z_k+1) of n equal parts of [z0, z1), the end ones open to -inf / +inf. No
     controllers: :func:`attach_to_walls` gives them theirs."""
     o = "chamber_walls"
@@ -84,9 +85,9 @@ def chamber_walls(radius: float, z0: float, z1: float, n_rings: int = 1, sector:
     for k in range(n_rings):
         walls.append(CylinderWall(name=f"ring{k}", point=(0, 0, 0), axis=(0, 0, 1), radius=radius,
                                   span=(edges[k], edges[k + 1]), friction=friction))
-    if sector <= math.pi * (1 + 1e-12):
+    if planes and sector <= math.pi * (1 + 1e-12):
         walls.append(PlaneWall(name="sym_y", point=(0, 0, 0), normal=(0, 1, 0), friction=friction))
-    if sector <= 0.5 * math.pi * (1 + 1e-12):
+    if planes and sector <= 0.5 * math.pi * (1 + 1e-12):
         walls.append(PlaneWall(name="sym_x", point=(0, 0, 0), normal=(1, 0, 0), friction=friction))
     return walls
 
