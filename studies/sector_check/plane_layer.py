@@ -9,7 +9,8 @@ away from the plates (z in [0.15 H, 0.85 H]) are tested for lying inside any sph
 neighbours always include the containing sphere). Porosity = empty points / points, binned
 
 - by radius r from the axis (both specimens), and
-- in the sector, by the distance s to the nearer symmetry plane (x = 0 or y = 0), per zone,
+- in the sector, by the distance s to the nearer symmetry plane (x = 0 or y = 0), per zone (``--periodic``:
+  the sector's faces are periodic, and its turned images are tested too),
 
 with the binomial standard error of each bin. Writes DIR/plane_layer.csv and DIR/plane_layer.png.
 """
@@ -64,12 +65,19 @@ def main(argv=None):
     ap.add_argument("--points", type=int, default=3_000_000)
     ap.add_argument("--r-max", type=float, default=0.3, help="radius of the window [m] (default 0.3)")
     ap.add_argument("--zones", type=float, nargs="+", default=[0.1, 0.3], help="zone outer radii [m]")
+    ap.add_argument("--periodic", action="store_true", help="the sector's faces are rotationally periodic "
+                    "(chamber.sector_boundary = 'periodic'): its grains are unfolded into the four turned "
+                    "copies first, so that a point near a face or the axis is tested against the images too")
     a = ap.parse_args(argv)
     rng = np.random.default_rng(7)
     rows = []
     curves = {}
     for label, path, sector in (("sector", a.sector, 0.5 * math.pi), ("full", a.full, 2 * math.pi)):
         x, r, _ = load(path)
+        if label == "sector" and a.periodic:
+            x = np.concatenate([x] + [np.column_stack([c * x[:, 0] - s_ * x[:, 1], s_ * x[:, 0] + c * x[:, 1],
+                                                       x[:, 2]]) for c, s_ in ((0, 1), (-1, 0), (0, -1))])
+            r = np.tile(r, 4)
         h0, h1 = x[:, 2].min(), x[:, 2].max()
         z0, z1 = h0 + 0.15 * (h1 - h0), h0 + 0.85 * (h1 - h0)
         p = sample(rng, a.points, a.r_max, sector, z0, z1)
