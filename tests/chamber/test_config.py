@@ -613,9 +613,9 @@ def test_the_estimate_predicts_the_recorded_full_size_run():
     """vcc check's time for a campaign case that ran (its study record: the job TOML and the measured
     penetration seconds on the recorded ranks) within 20 %: the small chamber's ratio had put it 2x short."""
     import json
-    rec = json.loads((REPO / "studies/enel_ismes/bc3_122/bc3_122_record.json").read_text())
+    rec = json.loads((REPO / "studies/enel_ismes/planes_sharp_2026-12/bc3_122/bc3_122_record.json").read_text())
     job = C.loads_job(rec["job_toml"])
-    summary = json.loads((REPO / "studies/enel_ismes/bc3_122/bc3_122_summary.json").read_text())
+    summary = json.loads((REPO / "studies/enel_ismes/planes_sharp_2026-12/bc3_122/bc3_122_summary.json").read_text())
     measured = summary["timing"]["penetration_seconds"]
     est = E.estimate(job, ranks=summary["ranks"])
     assert est.penetration_steps == pytest.approx(summary["penetration"]["steps"], rel=0.01)

@@ -98,8 +98,8 @@ def test_scaleout_step_predicts_the_recorded_full_size_run():
     against 2.33e-7 s measured (1.8x too fast)."""
     from vcc.chamber import scaleout as S
     from vcc.chamber.job import loads_job
-    rec = json.loads((REPO / "studies/enel_ismes/bc3_122/bc3_122_record.json").read_text())
-    summary = json.loads((REPO / "studies/enel_ismes/bc3_122/bc3_122_summary.json").read_text())
+    rec = json.loads((REPO / "studies/enel_ismes/planes_sharp_2026-12/bc3_122/bc3_122_record.json").read_text())
+    summary = json.loads((REPO / "studies/enel_ismes/planes_sharp_2026-12/bc3_122/bc3_122_summary.json").read_text())
     rep = S.scaleout(loads_job(rec["job_toml"]), 1)
     measured = summary["timing"]["penetration_seconds"] / (summary["penetration"]["steps"] * summary["particles"])
     assert rep.step_time / rep.particles == pytest.approx(measured, rel=0.25)

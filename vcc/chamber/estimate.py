@@ -79,7 +79,7 @@ COSTS = {
     "rebuild_particle_s": 4.3e-06,  # [s] per particle (owned + ghost) per neighbour rebuild (build + halo)
     "steps_per_rebuild": 1000.0,    # [-] the bench's (a packing at rest); a moving chamber rebuilds more often
     # [-] measured chamber rate / this model's bench rate (6.85e6 per second): the full-size BC3 122/54 sector
-    # (studies/enel_ismes/bc3_122, 13,472 grains, 1 rank at 94-100 % of a core, 2026-12-22) pushed its cone at
+    # (studies/enel_ismes/planes_sharp_2026-12/bc3_122, 13,472 grains, 1 rank at 94-100 % of a core, 2026-12-22) pushed its cone at
     # 4.30e6 particle-steps per wall-clock second. The small chamber's 1.27 (per CPU second, 2026-12-15) put
     # vcc check's estimates 2x too short at full size: there the chamber / bench ratio per CPU second was
     # 0.92-1.07, and the costs above are CPU seconds of a shared machine, not seconds of a quiet core

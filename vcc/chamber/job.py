@@ -134,6 +134,8 @@ class Chamber(_Section):
         deg = math.degrees(self.sector)
         if not any(abs(deg - s) < 1e-6 for s in SECTORS_DEG):
             raise _bad(self.key("sector"), f"{deg:g} deg", "allowed sectors are '360 deg', '180 deg', '90 deg'")
+        if abs(deg - 360.0) < 1e-6:     # the full chamber has no faces: one job whatever the key says
+            object.__setattr__(self, "sector_boundary", "periodic")
 
     @property
     def radius(self) -> float:
@@ -741,6 +743,24 @@ def job_from_dict(data: dict, base_dir=None) -> Job:
         return Job(**kwargs)
     except JobError as exc:
         raise as_written(exc, data) from None
+
+
+# Keys added after job files were first recorded (results files, study records) that changed what a run does:
+# the value a recorded job without the key ran with. A record read to decide whether it is today's job
+# (vcc.chamber.preflight.same_job) gets these where it lacks them, so that an old run is not mistaken for one
+# with today's default.
+LEGACY_VALUES = {
+    ("zones", "transition_ratio"): 1000.0,      # before 2026-12-22: sharp zone steps (graded zones since)
+    ("chamber", "sector_boundary"): "planes",   # before 2026-12-22: a sector between symmetry planes
+}
+
+
+def with_legacy_values(data: dict) -> dict:
+    """A recorded job's TOML table with LEGACY_VALUES where it lacks them (a copy)."""
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in data.items()}
+    for (section, key), value in LEGACY_VALUES.items():
+        out.setdefault(section, {}).setdefault(key, value)
+    return out
 
 
 def loads_job(text: str, base_dir=None, source: str = "<string>") -> Job:

@@ -8,11 +8,12 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import tomllib
 
 from domain import make_domain
 
 from vcc.chamber.checkpoints import KEEP
-from vcc.chamber.job import check_file_name, dumps_job, loads_job
+from vcc.chamber.job import check_file_name, dumps_job, job_from_dict, with_legacy_values
 from vcc.chamber.estimate import estimate
 from vcc.io.outputs import RunLock, check_free_space, prepare_out_dir
 from vcc.units import JobError
@@ -45,11 +46,14 @@ def job_digest(job) -> str:
 
 def same_job(job_toml: str, job) -> bool:
     """Whether a job recorded as TOML text (a results file's, a study record's) is ``job``: compared key by key
-    once read with today's schema, so a key added since (at its default) does not make an old record another
-    job -- the digest of the text would. A text today's schema refuses is another job."""
+    once read with today's schema, so a key added since at a default that does what the old code did does not
+    make an old record another job -- the digest of the text would. A key whose addition changed what a run does
+    (vcc.chamber.job.LEGACY_VALUES: graded zones, periodic sector faces) takes the value the old code ran with
+    where the text lacks it. A text today's schema refuses is another job."""
     try:
-        return loads_job(job_toml).to_dict() == job.to_dict()
-    except (JobError, ValueError):
+        data = tomllib.loads(job_toml)
+        return job_from_dict(with_legacy_values(data)).to_dict() == job.to_dict()
+    except (JobError, ValueError, tomllib.TOMLDecodeError):
         return False
 
 
