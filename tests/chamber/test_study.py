@@ -173,6 +173,28 @@ def test_the_enel_ismes_study_is_the_validation_matrix():
     for n, lo in (("bc3_122", 32), ("bc3_212", 40), ("bc3_313", 48)):
         assert bands[n][0] == lo and np.isnan(bands[n][1])
     assert {c.group for c in s.cases} == {"BC1", "BC3"}
+    # the sectors' faces are periodic (the planes' loose corner: studies/sector_check, studies/sector_periodic)
+    assert all(c.job.chamber.rotational_order == 4 for c in sectors)
+
+
+def test_a_record_from_before_a_physics_key_is_not_todays_job():
+    """A study record written before zones.transition_ratio / chamber.sector_boundary existed ran sharp zones
+    between symmetry planes: it must not pass for today's graded, periodic job (the old planes-sector record
+    of bc1_122 would have been skipped as done), while a record of today's job is recognised."""
+    import json
+
+    from vcc.chamber.job import dumps_job
+    from vcc.chamber.preflight import same_job
+    s = load_study(ENEL)
+    case = {c.name: c for c in s.cases}["bc1_122"]
+    old = json.loads((REPO / "studies/enel_ismes/planes_sharp_2026-12/bc1_122/bc1_122_record.json").read_text())
+    assert "sector_boundary" not in old["job_toml"] and "transition_ratio" not in old["job_toml"]
+    assert not same_job(old["job_toml"], case.job)
+    assert same_job(dumps_job(case.job), case.job)
+    # the same old text is the job it ran: planes and sharp steps, said explicitly
+    planes = dataclasses.replace(case.job, chamber=dataclasses.replace(case.job.chamber, sector_boundary="planes"),
+                                 zones=dataclasses.replace(case.job.zones, transition_ratio=1000.0))
+    assert same_job(old["job_toml"], planes)
 
 
 def test_slurm_writes_a_job_array_of_every_case_and_runs_nothing(tmp_path):
