@@ -16,6 +16,10 @@ mod n) stands for copy ``turns`` of its grain in the full cylinder; an image tur
 copy turns + k. Contact history is kept keyed by the two global ids and the copies' difference, and stored in
 the frame of the lower-id partner's copy 0 (vcc.engine.neighbor), so a re-entry, a migration or a checkpoint
 never invalidates it.
+
+Known limit: the energy ledger's dissipation of a contact between a grain and its own image (a grain within
+sqrt(2) radii of the axis of a 90 deg wedge) is not counted (both rows of such a pair carry the same id, and the
+ledger counts a pair where its lower-id row is owned); its forces and stored energy are.
 """
 from __future__ import annotations
 
