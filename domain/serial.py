@@ -13,6 +13,17 @@ from .ghosts import copy_rows, periodic_images, refresh_ghosts, wrap
 from .rotation import check_order, refresh_turned, rotational_images, turn_particles, wrap_wedge
 
 
+def _grown(cap: int, make, fill):
+    """(count, buffers): fill(*make(cap)) with capacity grown until the count fits (a kernel that overflows its
+    buffers only counts)."""
+    while True:
+        bufs = make(cap)
+        count = fill(*bufs)
+        if count <= cap:
+            return count, bufs
+        cap = int(count * 1.2) + 16
+
+
 class SerialDomain:
     """Owns every particle; ghosts are periodic images of its own particles."""
 
@@ -60,14 +71,10 @@ class SerialDomain:
         n = state.n_local
         if wrap_positions:   # a restart rebuilds without wrapping, so the bits follow the uninterrupted run
             wrap(state.x, n, lo, hi, periodic)
-        cap = max(16, len(self.src), n // 2)
-        while True:
-            src = np.empty(cap, np.int64)
-            shift = np.zeros((cap, 3))
-            count = periodic_images(state.x, state.radius, n, lo, hi, periodic, r_max, skin, src, shift)
-            if count <= cap:
-                break
-            cap = int(count * 1.2) + 16
+        count, (src, shift) = _grown(max(16, len(self.src), n // 2),
+                                     lambda cap: (np.empty(cap, np.int64), np.zeros((cap, 3))),
+                                     lambda src, shift: periodic_images(state.x, state.radius, n, lo, hi, periodic,
+                                                                        r_max, skin, src, shift))
         state.reserve(n + count)
         state.n_ghost = count
         self.src = src[:count].copy()
@@ -89,14 +96,10 @@ class SerialDomain:
             steps = np.zeros(n, np.int64)
             wrap_wedge(state.x, n, self.order, steps)
             turn_particles(state, steps, self.order)
-        cap = max(16, len(self.src), n // 4)
-        while True:
-            src = np.empty(cap, np.int64)
-            step = np.empty(cap, np.int64)
-            count = rotational_images(state.x, state.radius, n, self.order, r_max + skin, src, step)
-            if count <= cap:
-                break
-            cap = int(count * 1.2) + 16
+        count, (src, step) = _grown(max(16, len(self.src), n // 4),
+                                    lambda cap: (np.empty(cap, np.int64), np.empty(cap, np.int64)),
+                                    lambda src, step: rotational_images(state.x, state.radius, n, self.order,
+                                                                        r_max + skin, src, step))
         state.reserve(n + count)
         state.n_ghost = count
         self.src = src[:count].copy()
