@@ -25,10 +25,17 @@ import h5py
 import numpy as np
 from scipy.spatial import cKDTree
 
+from domain.rotation import turned_positions
+
 
 def load(path):
     with h5py.File(path) as f:
         return f["particles/x"][()], f["particles/radius"][()], f["particles/zone"][()]
+
+
+def unfold(x, r, order=4):
+    """A periodic wedge's grains (x [m], r [m]) with their turned copies: the full cylinder they stand for."""
+    return np.concatenate([turned_positions(x, k, order) for k in range(order)]), np.tile(r, order)
 
 
 def solid(points, x, r, k=24):
@@ -75,9 +82,7 @@ def main(argv=None):
     for label, path, sector in (("sector", a.sector, 0.5 * math.pi), ("full", a.full, 2 * math.pi)):
         x, r, _ = load(path)
         if label == "sector" and a.periodic:
-            x = np.concatenate([x] + [np.column_stack([c * x[:, 0] - s_ * x[:, 1], s_ * x[:, 0] + c * x[:, 1],
-                                                       x[:, 2]]) for c, s_ in ((0, 1), (-1, 0), (0, -1))])
-            r = np.tile(r, 4)
+            x, r = unfold(x, r)
         h0, h1 = x[:, 2].min(), x[:, 2].max()
         z0, z1 = h0 + 0.15 * (h1 - h0), h0 + 0.85 * (h1 - h0)
         p = sample(rng, a.points, a.r_max, sector, z0, z1)

@@ -30,9 +30,7 @@ def main(argv=None):
     x, r, _ = P.load(a.checkpoint)
     sector = 0.5 * math.pi if a.periodic else 2 * math.pi
     if a.periodic:
-        x = np.concatenate([x] + [np.column_stack([c * x[:, 0] - s * x[:, 1], s * x[:, 0] + c * x[:, 1], x[:, 2]])
-                                  for c, s in ((0, 1), (-1, 0), (0, -1))])
-        r = np.tile(r, 4)
+        x, r = P.unfold(x, r)
     top = x[:, 2].max()
     p = P.sample(np.random.default_rng(5), a.points, R_IN, sector, 0.05, top - 0.05)
     occ = P.solid(p, x, r)
