@@ -332,6 +332,34 @@ class Simulation:
         if self.energy is not None:   # energy put in by growing the grains, not by any force: a work-in term
             self.energy.add_jump("radius_change", self._total_energy() - before)
 
+    def map_positions(self, stretch, origin) -> None:
+        """Move every owned grain affinely, x <- origin + stretch * (x - origin) (``stretch`` [-]: three
+        factors, one per axis; ``origin`` [m]), velocities, spins and contact histories kept.
+
+        A homogeneous compression of a walled specimen (vcc.chamber.specimen: the walls move by the same map):
+        every grain moves with the strain field instead of waiting for the walls' push to travel through a
+        loose packing, which compacts it from its boundaries inwards and leaves the middle loose. Collective;
+        call between steps; not for a periodic box (its cell deforms with set_strain_rate). The neighbour list
+        is rebuilt and the forces re-evaluated without advancing contact history; the energy ledger books the
+        change as a work-in term ('affine_map')."""
+        stretch = np.asarray(stretch, float)
+        origin = np.asarray(origin, float)
+        if stretch.shape != (3,) or not np.all(np.isfinite(stretch)) or not np.all(stretch > 0):
+            raise ValueError(f"map_positions stretch = {stretch!r} is not allowed: three finite factors > 0 [-]")
+        if origin.shape != (3,) or not np.all(np.isfinite(origin)):
+            raise ValueError(f"map_positions origin = {origin!r} is not allowed: a finite point [m]")
+        if self.box is not None and any(self.box.periodic):
+            raise ValueError("map_positions: this simulation has a periodic box; deform it with set_strain_rate")
+        s = self.state
+        n = s.n_local
+        before = self._total_energy() if self.energy is not None else 0.0
+        s.x[:n] = origin + stretch * (s.x[:n] - origin)
+        self._rebuild()
+        self._compute_forces(dt=0.0)
+        self._check_force_failure()
+        if self.energy is not None:
+            self.energy.add_jump("affine_map", self._total_energy() - before)
+
     # ------------------------------------------------------------------ deforming periodic cell
     def set_strain_rate(self, rate) -> None:
         """Deform the periodic box homogeneously at the diagonal velocity gradient ``rate`` = (D_x, D_y, D_z) [1/s]
