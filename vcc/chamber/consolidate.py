@@ -82,6 +82,7 @@ class ConsolidationReport:
     history: list = field(default_factory=list)   # (step, {wall: stress}, unbalanced) at each check
     densification: dict | None = None             # the densify stage: target, stages (friction, steps, n), reached
     measured: dict | None = None                  # vcc.chamber.density.SpecimenPorosity.to_dict() at the end
+    depth_profile: dict | None = None             # vcc.chamber.density.DepthProfile.to_dict() at the end
 
     def summary(self) -> str:
         lines = [f"consolidation {self.bc}: {'converged' if self.converged else 'NOT converged'} after "
@@ -105,6 +106,10 @@ class ConsolidationReport:
                          + "; zones " + ", ".join(f"{v:.4f}" for v in m["zone_porosity"])
                          + "; interfaces " + "; ".join(", ".join(f"{v:.4f}" for v in i["porosity"])
                                                        for i in m["interfaces"]))
+        if self.depth_profile:
+            p = self.depth_profile
+            lines.append(f"  zone 0 by depth ({1e3 * p['thickness_m']:.0f} mm layers from the top): "
+                         + " ".join(f"{z[0]:.3f}" for z in p["zone_porosity"]) + f" (range {p['zone0_range']:.3f})")
         return "\n".join(lines)
 
 

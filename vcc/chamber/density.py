@@ -119,6 +119,84 @@ def porosity_of_arrays(x: np.ndarray, radius: np.ndarray, zones: MultiScaleZones
                             (float(za), float(zb)), float(r_out))
 
 
+@dataclass(frozen=True)
+class DepthProfile:
+    """Porosity [-] of the measured volume (the chamber less ``margin`` along every wall) in horizontal
+    layers, per zone: what the cone meets on its way down. Depth [m] is below the top plate."""
+
+    depth: tuple                   # [m] centre of each layer below the top plate, top first
+    thickness: float               # [m] of each layer
+    zones: tuple                   # per layer: porosity per zone, inner to outer
+    overall: tuple                 # per layer: all zones together
+    grains: tuple                  # per layer: grains per zone with their centre inside (the noise's scale)
+    margin: float                  # [m]
+
+    def range(self, zone: int = 0) -> float:
+        """max - min over the layers of zone ``zone``'s porosity [-] (0: the cone's path)."""
+        col = [z[zone] for z in self.zones]
+        return float(max(col) - min(col))
+
+    def to_dict(self) -> dict:
+        return {"depth_m": list(self.depth), "thickness_m": self.thickness, "margin_m": self.margin,
+                "zone_porosity": [list(z) for z in self.zones], "porosity": list(self.overall),
+                "grains": [list(g) for g in self.grains], "zone0_range": self.range(0)}
+
+
+# layers of a depth profile: about this thick [m] unless asked, at least 3 of them
+DEPTH_LAYER = 0.1
+
+
+def depth_profile_of_arrays(x: np.ndarray, radius: np.ndarray, zones: MultiScaleZones, r_wall: float, z0: float,
+                            z1: float, sector: float = FULL_CIRCLE, margin: float | None = None,
+                            layers: int | None = None) -> DepthProfile:
+    """:class:`DepthProfile` of grains (centres x [m], radii [m]) in the chamber r < r_wall, z0 < z < z1 [m]:
+    the exact measure of porosity_of_arrays (sphere parts inside each region) in ``layers`` equal layers of
+    the measured height (default: as many as make them ~DEPTH_LAYER thick, at least 3)."""
+    x = np.asarray(x, float)
+    radius = np.asarray(radius, float)
+    rho = zones.radial_distance(x)
+    if margin is None:
+        margin = wall_margin(radius, rho, zones)
+    za, zb = z0 + margin, z1 - margin
+    if layers is None:
+        layers = max(3, int(round((zb - za) / DEPTH_LAYER)))
+    if not (isinstance(layers, int) and layers >= 1) or not zb > za:
+        raise ValueError(f"depth profile: layers = {layers!r} over z {za:.4g}..{zb:.4g} m is not allowed: "
+                         "an integer >= 1 over a positive height")
+    edges = np.linspace(zb, za, layers + 1)          # top first
+    zs = zones.zones
+    r_out = r_wall - margin
+    trimmed = MultiScaleZones(tuple(type(z)(z.outer_radius, z.factor) for z in zs[:-1])
+                              + (type(zs[-1])(r_out, zs[-1].factor),), zones.centre)
+    frac = sector_fraction(sector)
+    tag = trimmed.zone_of(rho, clip=True)
+    per_zone, overall, grains = [], [], []
+    for hi, lo in zip(edges[:-1], edges[1:]):
+        por = porosity_by_zone(x, radius, trimmed, (float(lo), float(hi)), n_shells=0)
+        per_zone.append(tuple(float(p) for p in 1.0 - np.asarray(por.solid_volume) / (np.asarray(por.volume) * frac)))
+        overall.append(1.0 - float(np.sum(por.solid_volume)) / (float(np.sum(por.volume)) * frac))
+        inside = (x[:, 2] >= lo) & (x[:, 2] < hi) & (rho < r_out)
+        grains.append(tuple(int(np.count_nonzero(inside & (tag == k))) for k in range(len(zs))))
+    depth = tuple(float(z1 - 0.5 * (a + b)) for a, b in zip(edges[:-1], edges[1:]))
+    return DepthProfile(depth, float((zb - za) / layers), tuple(per_zone), tuple(overall), tuple(grains),
+                        float(margin))
+
+
+def depth_profile(sim, zones: MultiScaleZones, sector: float = FULL_CIRCLE, margin: float | None = None,
+                  layers: int | None = None) -> DepthProfile:
+    """The :class:`DepthProfile` of a running chamber simulation, the same on every rank (collective)."""
+    r_wall, z0, z1 = chamber_geometry(sim.walls)
+    x, r = sim.ordered("x"), sim.ordered("radius")
+    res = None if x is None else depth_profile_of_arrays(x, r, zones, r_wall, z0, z1, sector, margin, layers)
+    return sim.domain.allgather(res)[0]
+
+
+def describe_depth(p: DepthProfile) -> str:
+    """One line: zone 0's porosity down the layers and its range."""
+    return (f"zone 0 by depth ({p.thickness * 1e3:.0f} mm layers from the top): "
+            + " ".join(f"{z[0]:.3f}" for z in p.zones) + f" (range {p.range(0):.3f})")
+
+
 def chamber_geometry(walls):
     """(lateral wall radius: the rings' mean [m], bottom z [m], top z [m]) of a chamber's walls."""
     planes = {w.name: w for w in walls if isinstance(w, PlaneWall)}
@@ -146,4 +224,5 @@ def describe(p: SpecimenPorosity, target: float | None = None) -> str:
 
 
 __all__ = ["MARGIN_DIAMETERS", "SpecimenPorosity", "relative_density", "wall_margin", "porosity_of_arrays",
+           "DepthProfile", "DEPTH_LAYER", "depth_profile_of_arrays", "depth_profile", "describe_depth",
            "chamber_geometry", "specimen_porosity", "describe"]

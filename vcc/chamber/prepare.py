@@ -17,7 +17,7 @@ from vcc.analysis.shape import assign_rolling_friction
 from vcc.chamber.checkpoints import JobCheckpoints
 from vcc.chamber.consolidate import (ConsolidationReport, Densification, consolidate, consolidation_stage_text,
                                      switch_boundary)
-from vcc.chamber.density import chamber_geometry, porosity_of_arrays, specimen_porosity
+from vcc.chamber.density import chamber_geometry, depth_profile, porosity_of_arrays, specimen_porosity
 # the job's time step and specimen live with the estimate (vcc check prints what the run uses); re-exported
 from vcc.chamber.estimate import job_time_step, specimen_spec, time_step_contacts  # noqa: F401
 from vcc.chamber.job import Job, dumps_job, loads_job
@@ -146,7 +146,7 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
                            density_scale=job.run.density_scale, time_step_contacts=time_step_contacts(job),
                            checkpoint=on_stage, resume=gen_resume, gravity=job.run.gravity,
                            stop=lambda s: s.domain.any(gen_flag.signum is not None),
-                           approach=GENERATION_APPROACH)
+                           approach=GENERATION_APPROACH, compression=job.consolidation.generation_compression)
         except GenerationInterrupted as exc:
             sim = exc.sim
             sim.checkpoint_meta = dict(meta, stage="generation")
@@ -216,6 +216,8 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
         if sim.domain.rank == 0:
             print(f"vcc: warning: {err}; the run goes on from memory")
     sim.checkpoint_meta = dict(meta, stage="penetration")
+    # what the cone meets on its way down: the porosity of each zone by depth (vcc.chamber.density)
+    rep.depth_profile = depth_profile(sim, spec.zones, spec.sector).to_dict()
     report = {"job": job.to_dict(), "particles": sim.n_global, "ranks": sim.domain.size,
               "checksum": sim.checksum(), "specimen_log": specimen["log"],
               "zone_porosity_after_generation": specimen["zone_porosity"],
@@ -234,7 +236,9 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
                                 "densification": rep.densification,
                                 # porosity overall / per zone / across each interface inside the walls' loose
                                 # layer (vcc.chamber.density), with Dr: what the target n0 is checked on
-                                "measured": rep.measured},
+                                "measured": rep.measured,
+                                # porosity per zone in ~0.1 m layers down the specimen, and zone 0's range
+                                "depth_profile": rep.depth_profile},
               "after_consolidation": zone_porosity(sim, spec, job.sand.emin, job.sand.emax),
               "seconds": time.perf_counter() - t0, "checkpoint": path, "interrupted": flag.signum is not None,
               # [s] wall time of each stage in this process (a resumed run: since the resume)
@@ -257,7 +261,8 @@ def report_from_dict(d: dict):
     return ConsolidationReport(d["bc"], int(d["steps"]), bool(d["converged"]), dict(d["wall_stress_Pa"]),
                                dict(d["target_Pa"]), float(d["porosity"]), float(d["void_ratio"]),
                                float(d["relative_density"]), float(d["coordination"]), float(d["unbalanced_ratio"]),
-                               0.0, densification=d.get("densification"), measured=d.get("measured"))
+                               0.0, densification=d.get("densification"), measured=d.get("measured"),
+                               depth_profile=d.get("depth_profile"))
 
 
 def _flat(d: dict, prefix: str = "") -> dict:

@@ -267,10 +267,15 @@ def read_case_row(path: str) -> dict:
     if isinstance(measured, (str, bytes)):
         measured = json.loads(measured) if measured not in ("none", b"none") else {}
     zones = measured.get("zone_porosity", [])
+    depth = cons.get("depth_profile", {})
+    if isinstance(depth, (str, bytes)):
+        depth = json.loads(depth) if depth not in ("none", b"none") else {}
     row.update(porosity=float(measured.get("porosity", cons.get("porosity", nan))),
                relative_density=float(measured.get("relative_density", cons.get("relative_density", nan))),
                porosity_enclosed=float(cons.get("porosity", nan)),
                zone_porosity=" ".join(f"{float(z):.4f}" for z in zones),
+               # written since 2026-12-25: zone 0's porosity range over the depth layers (NaN before)
+               zone0_depth_range=float((depth or {}).get("zone0_range", nan)),
                sigma_v=ws.get("top", nan), sigma_v_bottom=ws.get("bottom", nan),
                sigma_h=float(np.mean(rings)) if rings else nan,
                qc_correlation=float(corr.get("qc_chamber_expected", nan)))

@@ -476,6 +476,7 @@ SUMMARY_COLUMNS = (
     ("relative_density", "1", "consolidated Dr (fraction) at that porosity"),
     ("zone_porosity", "", "the same porosity per zone, inner to outer"),
     ("porosity_enclosed", "1", "consolidated porosity of the whole enclosed volume (the walls' loose layer in)"),
+    ("zone0_depth_range", "1", "max - min of zone 0's consolidated porosity over ~0.1 m depth layers (uniformity)"),
     ("sigma_v", "Pa", "consolidated vertical stress (top plate)"),
     ("sigma_v_bottom", "Pa", "consolidated vertical stress (base)"),
     ("sigma_h", "Pa", "consolidated horizontal stress (mean of the rings)"),
