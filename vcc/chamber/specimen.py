@@ -10,9 +10,10 @@
    chamber enlarged so that the packing is still loose (porosity ``porosity + loosen``): radius expansion
    as in PFC, which cannot by itself reach a dense target in a small chamber, where the walls' loose layers
    take a large share of the volume.
-4. The chamber then shrinks isotropically (top plate down, lateral wall in, at one strain rate) with the
-   reduced friction until the porosity MEASURED inside the walls' loose layer (vcc.chamber.density) is the
-   target plus ``approach``; friction is restored and the specimen settles. Porosity is reported per zone
+4. The chamber then shrinks isotropically (top plate down, lateral wall in, at one strain rate; every grain
+   moved with the walls' strain, ``compression``) with the reduced friction until the porosity MEASURED inside the
+   walls' loose layer (vcc.chamber.density) is the target plus ``approach``; friction is restored and the
+   specimen settles. Porosity is reported per zone
    and across each interface. Consolidation takes the specimen to the target under its stresses
    (vcc.chamber.consolidate, ``densify``).
 """
@@ -41,6 +42,8 @@ from vcc.lab.measure import max_overlap_ratio
 # the largest factor step between neighbouring grains (scaling.graded_zones): a x1.29 step measured no denser
 # than its zones (small chamber, 0.372), a x2 step 0.04 denser, x2 graded in x1.26 steps within 0.01
 TRANSITION_RATIO = 1.26
+# how generate() compresses the packing to its porosity (its docstring)
+COMPRESSIONS = ("affine", "walls")
 
 
 @dataclass(frozen=True)
@@ -235,7 +238,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
              rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
              checkpoint=None, resume=None, settle_chunk: int = 500, gravity: float = 0.0,
-             stop=None, approach: float | None = None) -> SpecimenResult:
+             stop=None, approach: float | None = None, compression: str = "affine") -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
@@ -252,6 +255,11 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     stop: optional collective callable(sim) -> bool, asked at the same safe points after ``checkpoint``
     (e.g. a signal flag agreed by all ranks); True raises GenerationInterrupted carrying the simulation and
     the record there, so that the caller can write a checkpoint that ``resume`` goes on from.
+    compression: how the chamber shrinks to the target porosity: 'affine' (default) moves every grain with
+    the walls' strain, chunk by chunk (Simulation.map_positions), so that the packing compacts everywhere
+    alike; 'walls' (before 2026-12-25) moves the walls alone, and their push compacts the loose packing from
+    its boundaries inwards. Measured (studies/uniformity): on a 0.2 m x 0.3 m test cylinder zone 0's
+    porosity by depth 0.401 / 0.407 / 0.421 / 0.425 with the walls, 0.416 / 0.403 / 0.409 / 0.408 affine.
     approach: None (default): the compression stops where the chamber's ENCLOSED volume gives the target
     porosity exactly (a specimen used as it is made: the bulk is then denser than the target by the walls'
     loose layer, and a dense target is reached only far above any consolidation stress). A number [-]: it
@@ -262,6 +270,8 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     to it packs the bulk far denser than the target: measured on the small chamber, 0.345 inside, 1.7 MPa,
     overlaps of 0.19 radii, all of it released again by consolidation.)
     """
+    if compression not in COMPRESSIONS:
+        raise ValueError(f"generate: compression = {compression!r} is not allowed: one of {COMPRESSIONS}")
     t0 = time.perf_counter()
     rng = np.random.default_rng(spec.seed)
     frac = spec._sector_deg / 360.0
@@ -392,9 +402,19 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
             # remaining volumetric strain over 3 axes -> steps at this rate (at least one chunk)
             remaining = 1.0 - (v_target / chamber_volume(spec, walls)) ** (1.0 / 3.0)
             steps = int(max(1, min(chunk, math.ceil(remaining / strain_per_step))))
-            top.normal_speed = rate * height * min(1.0, remaining / (steps * strain_per_step))
-            for ring in rings:
-                ring.normal_speed = -rate * ring.radius * min(1.0, remaining / (steps * strain_per_step))
+            if compression == "affine":
+                # the chunk's strain at once, to every grain with the walls (Simulation.map_positions), then
+                # the chunk's steps to relax: the packing compacts everywhere alike
+                f = 1.0 - min(steps * strain_per_step, remaining)
+                z_b = float(walls[0].point[2])
+                top.point = np.array([top.point[0], top.point[1], z_b + f * (top.point[2] - z_b)])
+                for ring in rings:
+                    ring.radius = ring.radius * f
+                sim.map_positions((f, f, f), (float(rings[0].point[0]), float(rings[0].point[1]), z_b))
+            else:
+                top.normal_speed = rate * height * min(1.0, remaining / (steps * strain_per_step))
+                for ring in rings:
+                    ring.normal_speed = -rate * ring.radius * min(1.0, remaining / (steps * strain_per_step))
             sim.run(steps)
             if progress:
                 progress("compress", v_target / chamber_volume(spec, walls), 1.0)
