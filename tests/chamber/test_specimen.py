@@ -123,3 +123,29 @@ def test_random_layout_fills_each_subzone_up_to_its_interface_without_overlap():
     # as a band kept empty along the interface or a lattice row would bias it)
     z0 = sample.zone == 0
     assert np.mean(rho[z0] < 0.035 / math.sqrt(2)) == pytest.approx(0.5, abs=0.08)
+
+
+def _depth_trend(compression):
+    """Top-half minus bottom-half porosity per zone of a 0.2 m x 0.3 m two-zone cylinder (~3,300 grains)
+    generated with ``compression``, measured in four layers (vcc.chamber.density.depth_profile_of_arrays)."""
+    from vcc.chamber.density import chamber_geometry, depth_profile_of_arrays
+
+    zones = scaling.MultiScaleZones((scaling.ScaleZone(0.04, 20.0), scaling.ScaleZone(0.10, 25.0)))
+    spec = SpecimenSpec(0.10, 0.30, zones, scaling.ticino_ts4(), porosity=0.40, seed=3)
+    model = vcc.ContactModel(vcc.LinearSpring(E_mod=4e8, k_ratio=2.0), friction=0.6)
+    res = generate(spec, model, settle_steps=1000, verbose=False, friction_during=0.0, dt_safety=0.5,
+                   approach=0.01, compression=compression)
+    r_wall, z0, z1 = chamber_geometry(res.sim.walls)
+    p = depth_profile_of_arrays(res.sim.ordered("x"), res.sim.ordered("radius"), zones, r_wall, z0, z1, layers=4)
+    z = np.asarray(p.zones)
+    return z[:2].mean(axis=0) - z[2:].mean(axis=0)
+
+
+@pytest.mark.slow
+def test_affine_compression_leaves_no_gradient_in_depth():
+    # Moving the walls alone compacts the loose packing from the top plate down (the bottom is fixed):
+    # measured top-half minus bottom-half -0.019 (zone 0) and -0.015 (zone 1); moving every grain with the
+    # walls' strain (Simulation.map_positions): +0.001 and +0.001 (noise of ~400 grains a layer ~0.005).
+    walls, affine = _depth_trend("walls"), _depth_trend("affine")
+    assert np.all(walls < -0.010), walls           # the old recipe's gradient: the test can fail
+    assert np.all(np.abs(affine) < 0.008), affine
