@@ -100,7 +100,37 @@ def test_zone_porosity_of_a_sector_is_that_of_the_full_chamber():
     assert quarter == pytest.approx(full, abs=0.03)
 
 
-def test_random_layout_fills_each_subzone_up_to_its_interface_without_overlap():
+def _layout_case():
+    zones = scaling.MultiScaleZones((scaling.ScaleZone(0.035, 16.0), scaling.ScaleZone(0.08, 22.0)))
+    spec = SpecimenSpec(0.08, 0.08, zones, scaling.ticino_ts4(), porosity=0.375, seed=5, sector=math.pi / 2)
+    graded = spec.graded.zones
+    flat = SpecimenSpec(0.08, 0.08, graded, spec.gsd, 0.375, sector=spec.sector, transition_ratio=None)
+    sample = scaling.sample_specimen_radii(spec.gsd, graded, 0.08 / 4, 0.375, np.random.default_rng(1))
+    return flat, sample
+
+
+def test_stratified_cells_hold_the_same_solid():
+    # every (sub-)zone cut into equal cells of ~8 grains; dealt largest first to the emptiest cell, each cell's
+    # solid fraction is its zone's to within a few per cent (independent places: ~+-35 % for 8 grains)
+    from vcc.chamber.specimen import stratified_cells
+    flat, sample = _layout_case()
+    cell, bounds = stratified_cells(flat, sample.radii, sample.zone)
+    vol = 4.0 / 3.0 * math.pi * sample.radii**3
+    solid = np.bincount(cell, weights=vol, minlength=len(bounds))
+    size = 0.5 * (bounds[:, 1] - bounds[:, 0]) * (bounds[:, 3] - bounds[:, 2]) * (bounds[:, 5] - bounds[:, 4])
+    graded = flat.zones
+    for k in range(graded.n_zones):
+        own = np.unique(cell[sample.zone == k])
+        r_in, r_out = graded.inner_radii[k], graded.outer_radii[k]
+        # the cells tile the zone exactly
+        assert size[own].sum() == pytest.approx(0.25 * math.pi * (r_out**2 - r_in**2) * 0.08, rel=1e-12)
+        frac = solid[own] / size[own]
+        assert frac.max() / frac.min() < 1.08, (k, frac.min(), frac.max())
+        assert np.bincount(cell[sample.zone == k]).max() <= 12
+
+
+@pytest.mark.parametrize("layout", ["stratified", "random"])
+def test_random_layout_fills_each_subzone_up_to_its_interface_without_overlap(layout):
     # the start of generation: grains shrunk as generate() shrinks them, at random places of their own
     # (sub-)zone of the graded zones (x16 | x18.8 | x22), none overlapping, a radius off every wall
     from vcc.chamber.specimen import random_positions, start_shrink
@@ -112,7 +142,7 @@ def test_random_layout_fills_each_subzone_up_to_its_interface_without_overlap():
     rng = np.random.default_rng(1)
     sample = scaling.sample_specimen_radii(spec.gsd, graded, 0.08 / 4, 0.375, rng)
     r = sample.radii * start_shrink(flat, sample.radii, sample.zone)
-    x = random_positions(flat, r, sample.zone, rng)
+    x = random_positions(flat, r, sample.zone, rng, layout=layout)
     rho = np.hypot(x[:, 0], x[:, 1])
     inner, outer = graded.inner_radii[sample.zone], graded.outer_radii[sample.zone]
     assert np.all((rho >= inner) & (rho < outer)) and np.all(rho + r <= 0.08)

@@ -9,7 +9,8 @@ A job file (``jobs/*.toml``) has a top-level ``name`` and ``description`` and on
     [contact]        E_mod, k_ratio, friction, local_damping, viscous_normal_ratio, viscous_shear_ratio,
                      wall_friction
     [boundary]       bc, sigma_v, sigma_h, rings
-    [consolidation]  stress_tolerance, unbalanced_force_ratio, generation_friction, generation_compression
+    [consolidation]  stress_tolerance, unbalanced_force_ratio, generation_friction, generation_layout,
+                     generation_compression
     [cone]           diameter, apex_angle, kn, ks, tip_friction, sleeve_friction, sleeve_length, velocity, depth
     [run]            dt_safety, output_every, checkpoint_every, seed, energy_balance
     [crushing]       sigma_0, d_0, weibull_m, limit_diameter, area, contact_modulus, check_every (off unless sigma_0)
@@ -367,6 +368,10 @@ class Consolidation(_Section):
     generation_friction: float = _f("number", 0.0, doc="grain friction while the specimen is made (radius "
                                     "expansion and compression to the target porosity); restored after [-]",
                                     ge=0.0)
+    generation_layout: str = _f("str", "stratified", doc="where the grains start, shrunk: 'stratified' (the "
+                                "same solid in every cell of ~8 grains: uniform at the scale the cone sees) or "
+                                "'random' (before 2026-12-25: independent places, whose ~5 % fluctuations the "
+                                "expansion inflates)", choices=("stratified", "random"))
     generation_compression: str = _f("str", "affine", doc="how the generated packing is compressed to its "
                                      "porosity: 'affine' (every grain moves with the walls' strain: uniform in "
                                      "depth) or 'walls' (before 2026-12-25: the walls alone push, compacting "
@@ -757,6 +762,7 @@ LEGACY_VALUES = {
     ("zones", "transition_ratio"): 1000.0,      # before 2026-12-22: sharp zone steps (graded zones since)
     ("chamber", "sector_boundary"): "planes",   # before 2026-12-22: a sector between symmetry planes
     ("consolidation", "generation_compression"): "walls",   # before 2026-12-25: the walls alone compressed
+    ("consolidation", "generation_layout"): "random",   # before 2026-12-25: a Poisson layout
 }
 
 

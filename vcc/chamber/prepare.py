@@ -146,7 +146,8 @@ def _run_consolidation(job: Job, out_dir: str, domain, verbose: bool, progress, 
                            density_scale=job.run.density_scale, time_step_contacts=time_step_contacts(job),
                            checkpoint=on_stage, resume=gen_resume, gravity=job.run.gravity,
                            stop=lambda s: s.domain.any(gen_flag.signum is not None),
-                           approach=GENERATION_APPROACH, compression=job.consolidation.generation_compression)
+                           approach=GENERATION_APPROACH, compression=job.consolidation.generation_compression,
+                           layout=job.consolidation.generation_layout)
         except GenerationInterrupted as exc:
             sim = exc.sim
             sim.checkpoint_meta = dict(meta, stage="generation")

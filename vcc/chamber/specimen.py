@@ -143,12 +143,66 @@ def start_shrink(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray) -> flo
     return min(START_SIZE * 0.97 ** 4 * min(ratios), 0.999)
 
 
-def random_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rng) -> np.ndarray:
+# a stratified layout's cells hold about this many grains each (stratified_cells)
+GRAINS_PER_CELL = 8
+LAYOUTS = ("stratified", "random")
+
+
+def stratified_cells(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray,
+                     per_cell: int = GRAINS_PER_CELL) -> tuple:
+    """Each grain's cell of a stratified layout: every (sub-)zone's annulus cut into near-cubic cells of equal
+    volume (equal steps of r^2, of angle and of height) holding ~``per_cell`` grains, and the grains dealt to
+    them largest first, each to the cell with the least solid so far (so that every cell ends with the same
+    solid volume to within one of the smallest grains). Returns (cell index per grain, cell bounds: an array
+    of rows (r^2 lo, r^2 hi, angle lo, angle hi, z lo, z hi) [m^2, rad, m]).
+
+    Why: grains put independently at random (a Poisson layout) leave ~5 % more or less solid in a cell of 500
+    grains; the radius expansion inflates the grains where they lie, so that a 0.1 m layer of the full-size
+    chamber's zone 0 came out between n 0.38 and 0.48 before any compression (studies/uniformity), and the
+    packing never evens it out."""
+    import heapq
+
+    z = spec.zones
+    h = spec.height
+    cell_of = np.empty(len(radii), np.int64)
+    bounds = []
+    vol = 4.0 / 3.0 * math.pi * radii**3
+    for k in range(z.n_zones):
+        idx = np.flatnonzero(zone == k)
+        if not len(idx):
+            continue
+        r_in, r_out = float(z.inner_radii[k]), min(float(z.outer_radii[k]), spec.chamber_radius)
+        volume = 0.5 * (r_out**2 - r_in**2) * spec.sector * h
+        edge = (volume * per_cell / len(idx)) ** (1.0 / 3.0)
+        n_r = max(1, round((r_out - r_in) / edge))
+        n_a = max(1, round(spec.sector * 0.5 * (r_in + r_out) / edge))
+        n_z = max(1, round(h / edge))
+        u = np.linspace(r_in**2, r_out**2, n_r + 1)
+        a = np.linspace(0.0, spec.sector, n_a + 1)
+        zz = np.linspace(0.0, h, n_z + 1)
+        first = len(bounds)
+        bounds += [(u[i], u[i + 1], a[j], a[j + 1], zz[m], zz[m + 1])
+                   for i in range(n_r) for j in range(n_a) for m in range(n_z)]
+        heap = [(0.0, c) for c in range(first, len(bounds))]
+        for g in idx[np.argsort(-vol[idx], kind="stable")]:
+            filled, c = heapq.heappop(heap)
+            cell_of[g] = c
+            heapq.heappush(heap, (filled + float(vol[g]), c))
+    return cell_of, np.asarray(bounds, float)
+
+
+def random_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rng,
+                     layout: str = "stratified") -> np.ndarray:
     """Centres [m] of grains of radii ``radii`` [m] (shrunk: the radii they start with) at uniformly random
     places of their own zone (tag ``zone`` of ``spec.zones``: rho in [inner, outer) of it), a radius off the
     lateral wall, the plates and the symmetry planes, none overlapping another: random sequential addition,
     largest first, on a grid of cells one largest diameter wide. Uniform right up to each interface (a lattice
-    per zone leaves rows and an empty band there, which the expansion kept)."""
+    per zone leaves rows and an empty band there, which the expansion kept). ``layout`` 'stratified'
+    (default): each grain at a random place of its own cell of :func:`stratified_cells` (the same solid in
+    every cell); 'random' (before 2026-12-25): anywhere in its zone, independently (a Poisson layout)."""
+    if layout not in LAYOUTS:
+        raise ValueError(f"random_positions: layout = {layout!r} is not allowed: one of {LAYOUTS}")
+    cells = stratified_cells(spec, radii, zone) if layout == "stratified" else None
     z = spec.zones
     r_wall, h = spec.chamber_radius, spec.height
     cell = 2.0 * float(radii.max())
@@ -161,10 +215,16 @@ def random_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rn
         k, a = int(zone[i]), float(radii[i])
         r_in = float(inner[k])
         r_out = min(float(outer[k]), r_wall - a)
+        if cells is None:
+            u0, u1, a0, a1, z0, z1 = r_in * r_in, r_out * r_out, 0.0, spec.sector, a, h - a
+        else:
+            u0, u1, a0, a1, z0, z1 = cells[1][cells[0][i]]
+            u1 = min(u1, r_out * r_out)
+            z0, z1 = max(z0, a), min(z1, h - a)
         for _ in range(100_000):
-            rc = math.sqrt(rng.uniform(r_in * r_in, r_out * r_out))
-            th = rng.uniform(0.0, spec.sector)
-            p = (rc * math.cos(th), rc * math.sin(th), rng.uniform(a, h - a))
+            rc = math.sqrt(rng.uniform(u0, u1))
+            th = rng.uniform(a0, a1)
+            p = (rc * math.cos(th), rc * math.sin(th), rng.uniform(z0, z1))
             if (half and p[1] < a) or (quarter and p[0] < a):
                 continue
             c = (int((p[0] + r_wall) // cell), int((p[1] + r_wall) // cell), int(p[2] // cell))
@@ -174,7 +234,7 @@ def random_positions(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray, rn
                 break
         else:
             raise RuntimeError(f"random layout: no room for grain {i} (radius {a:.4g} m) of zone {k} after "
-                               "100,000 tries")
+                               f"100,000 tries ({layout} layout)")
         x[i] = p
         grid.setdefault(c, []).append(i)
     return x
@@ -238,7 +298,8 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
              rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
              checkpoint=None, resume=None, settle_chunk: int = 500, gravity: float = 0.0,
-             stop=None, approach: float | None = None, compression: str = "affine") -> SpecimenResult:
+             stop=None, approach: float | None = None, compression: str = "affine",
+             layout: str = "stratified") -> SpecimenResult:
     """Make the specimen by radius expansion; returns the simulation (ready to consolidate) and porosity.
 
     shape: optional callable(diameters [m], rng) -> (psi, mu_r) per grain (see vcc.analysis.shape); rotation: the
@@ -260,6 +321,9 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     alike; 'walls' (before 2026-12-25) moves the walls alone, and their push compacts the loose packing from
     its boundaries inwards. Measured (studies/uniformity): on a 0.2 m x 0.3 m test cylinder zone 0's
     porosity by depth 0.401 / 0.407 / 0.421 / 0.425 with the walls, 0.416 / 0.403 / 0.409 / 0.408 affine.
+    layout: where the shrunk grains start (random_positions): 'stratified' (default: the same solid in every
+    cell of ~8 grains, stratified_cells) or 'random' (before 2026-12-25: a Poisson layout, whose fluctuations
+    the expansion inflates into layers 0.1 looser or denser than others).
     approach: None (default): the compression stops where the chamber's ENCLOSED volume gives the target
     porosity exactly (a specimen used as it is made: the bulk is then denser than the target by the walls'
     loose layer, and a dense target is reached only far above any consolidation stress). A number [-]: it
@@ -270,6 +334,8 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     to it packs the bulk far denser than the target: measured on the small chamber, 0.345 inside, 1.7 MPa,
     overlaps of 0.19 radii, all of it released again by consolidation.)
     """
+    if layout not in LAYOUTS:
+        raise ValueError(f"generate: layout = {layout!r} is not allowed: one of {LAYOUTS}")
     if compression not in COMPRESSIONS:
         raise ValueError(f"generate: compression = {compression!r} is not allowed: one of {COMPRESSIONS}")
     t0 = time.perf_counter()
@@ -304,7 +370,7 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
                                              graded.centre), spec.gsd, spec.porosity, spec.density, spec.sector,
                              spec.seed, transition_ratio=None, sector_boundary=spec.sector_boundary)
         shrink = start_shrink(loose, radii, zone)
-        x = random_positions(loose, radii * shrink, zone, rng)
+        x = random_positions(loose, radii * shrink, zone, rng, layout=layout)
         walls = specimen_walls(loose, n_rings)
         probe = generation_contact(contact, friction_during, "expand")
         # the expansion's own step: the same function on the shrunk grains (lighter: a shorter step)

@@ -633,9 +633,10 @@ def _band_text(lo: float, hi: float) -> str:
 def _write_table(study: Study, rows: list, path: str) -> str:
     """Rank 0: the validation table (Markdown) of the summary rows: per case the steady qc ± its standard
     error, the reference band and the per cent off it, the Ticino correlation at the state reached, the
-    measured porosity and Dr, fs, Rf and the wall time; a case not done says its status."""
-    head = ("| case | status | n (Dr) | steady qc [MPa] | reference [MPa] | off the band | correlation [MPa] "
-            "| fs [kPa] | Rf [%] | grains | wall time [s] (ranks) |")
+    measured porosity and Dr, zone 0's porosity range over the depth layers, fs, Rf and the wall time; a case
+    not done says its status."""
+    head = ("| case | status | n (Dr) | zone 0 range in depth | steady qc [MPa] | reference [MPa] | off the band "
+            "| correlation [MPa] | fs [kPa] | Rf [%] | grains | wall time [s] (ranks) |")
     lines = [f"# Study {study.name}: validation table", "", study.description or "", "",
              "Written by `vcc study` from the summary rows (SI in the CSV; here MPa and kPa). 'off the band': per "
              "cent of the nearer edge (0: inside).", "", head, "|" + "---|" * (head.count("|") - 1)]
@@ -647,8 +648,11 @@ def _write_table(study: Study, rows: list, path: str) -> str:
         off = r["percent_off"]
         off_text = "–" if not math.isfinite(off) else ("inside" if off == 0 else f"{off:+.1f} %")
         fs = r["fs"]
+        depth = r.get("zone0_depth_range", math.nan)
+        depth_text = f"{depth:.3f}" if isinstance(depth, float) and math.isfinite(depth) else "–"
         lines.append(
-            f"| {r['case']} | done | {n:.4f} ({100 * dr:.1f} %) | **{_mpa(r['qc'], 1)} ± {_mpa(r['qc_sem'], 1)}** "
+            f"| {r['case']} | done | {n:.4f} ({100 * dr:.1f} %) | {depth_text} "
+            f"| **{_mpa(r['qc'], 1)} ± {_mpa(r['qc_sem'], 1)}** "
             f"| {_band_text(r['reference_low'], r['reference_high'])} | {off_text} | {_mpa(r['qc_correlation'], 1)} "
             f"| {'–' if not math.isfinite(fs) else f'{fs / 1e3:.0f}'} | {r['friction_ratio']:.2f} "
             f"| {int(r['particles']) if math.isfinite(r['particles']) else '–'} "
