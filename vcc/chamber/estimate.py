@@ -28,7 +28,7 @@ Steps:
   few hundred wave crossings; replace it when a consolidation has been timed.
 * penetration = cone.depth / cone.velocity / dt.
 * generation (vcc.chamber.specimen.generate, with its defaults ``GENERATION``): radius expansion
-  ``EXPANSION_STAGES`` x ``steps_per_stage`` (an ESTIMATE: the stages depend on how the lattice packs), then the
+  ``EXPANSION_STAGES`` x ``steps_per_stage`` (measured at full size; the stages depend on how the layout packs), then the
   isotropic compression from the loosened chamber (porosity + ``loosen``) at ``strain_per_step`` per step, then
   ``settle_steps``.
 
@@ -110,7 +110,10 @@ BASE_BYTES_PER_RANK = 160e6      # [B] interpreter + numpy + compiled kernels (m
 CONSOLIDATION_CROSSINGS = 100.0  # wave crossings of max(D, H) to consolidate (an estimate)
 # the defaults of vcc.chamber.specimen.generate that set its step count (tests/chamber/test_config.py keeps them equal)
 GENERATION = {"steps_per_stage": 50, "settle_steps": 3000, "loosen": 0.06, "strain_per_step": 2e-6}
-EXPANSION_STAGES = 200           # radius-expansion stages (an estimate)
+# radius-expansion stages, measured (2026-12-25, studies/uniformity): 2,300 for the full-size 90 deg sector of
+# enel_ismes_bc1_122 (15,175 grains, stratified layout; 2,690 with the random one), 1,230 for a 3,300-grain
+# test cylinder; the growth per stage is capped by the overlap left, so the count grows slowly with size
+EXPANSION_STAGES = 2300
 LONG_JOB_SECONDS = 86400.0       # a job longer than this on the given ranks gets a warning
 
 
