@@ -179,8 +179,9 @@ def test_the_enel_ismes_study_is_the_validation_matrix():
 
 def test_a_record_from_before_a_physics_key_is_not_todays_job():
     """A study record written before zones.transition_ratio / chamber.sector_boundary /
-    consolidation.generation_compression existed ran sharp zones between symmetry planes, compressed by the
-    walls alone: it must not pass for today's graded, periodic, affine job (the old planes-sector record
+    consolidation.generation_compression / generation_layout existed ran sharp zones between symmetry planes,
+    laid out at random and compressed by the walls alone: it must not pass for today's graded, periodic,
+    stratified, affine job (the old planes-sector record
     of bc1_122 would have been skipped as done), while a record of today's job is recognised."""
     import json
 
@@ -193,14 +194,15 @@ def test_a_record_from_before_a_physics_key_is_not_todays_job():
     assert not same_job(old["job_toml"], case.job)
     assert same_job(dumps_job(case.job), case.job)
     # the same old text is the job it ran: planes and sharp steps, said explicitly
-    walls = dataclasses.replace(case.job.consolidation, generation_compression="walls")
+    walls = dataclasses.replace(case.job.consolidation, generation_compression="walls", generation_layout="random")
     planes = dataclasses.replace(case.job, chamber=dataclasses.replace(case.job.chamber, sector_boundary="planes"),
                                  zones=dataclasses.replace(case.job.zones, transition_ratio=1000.0),
                                  consolidation=walls)
     assert same_job(old["job_toml"], planes)
     # the periodic, graded record of 2026-12-22 was compressed by its walls alone: not today's job either
     old = json.loads((REPO / "studies/enel_ismes/periodic_walls_2026-12/bc1_122/bc1_122_record.json").read_text())
-    assert "generation_compression" not in old["job_toml"] and "sector_boundary" in old["job_toml"]
+    assert "generation_compression" not in old["job_toml"] and "generation_layout" not in old["job_toml"]
+    assert "sector_boundary" in old["job_toml"]
     assert not same_job(old["job_toml"], case.job)
     assert same_job(old["job_toml"], dataclasses.replace(case.job, consolidation=walls))
 
