@@ -19,6 +19,7 @@
 """
 from __future__ import annotations
 
+import heapq
 import math
 import time
 from dataclasses import dataclass, field
@@ -160,8 +161,6 @@ def stratified_cells(spec: SpecimenSpec, radii: np.ndarray, zone: np.ndarray,
     grains; the radius expansion inflates the grains where they lie, so that a 0.1 m layer of the full-size
     chamber's zone 0 came out between n 0.38 and 0.48 before any compression (studies/uniformity), and the
     packing never evens it out."""
-    import heapq
-
     z = spec.zones
     h = spec.height
     cell_of = np.empty(len(radii), np.int64)
