@@ -34,6 +34,7 @@ import math
 import time
 from dataclasses import dataclass, field
 
+from vcc.chamber.density import describe_depth
 from vcc.chamber.job import BOUNDARY_CONDITIONS
 from vcc.chamber.walls import FULL_CIRCLE, STRAIN, attach_boundary, chamber_volume
 from vcc.lab.measure import unbalanced_ratio
@@ -107,9 +108,7 @@ class ConsolidationReport:
                          + "; interfaces " + "; ".join(", ".join(f"{v:.4f}" for v in i["porosity"])
                                                        for i in m["interfaces"]))
         if self.depth_profile:
-            p = self.depth_profile
-            lines.append(f"  zone 0 by depth ({1e3 * p['thickness_m']:.0f} mm layers from the top): "
-                         + " ".join(f"{z[0]:.3f}" for z in p["zone_porosity"]) + f" (range {p['zone0_range']:.3f})")
+            lines.append("  " + describe_depth(self.depth_profile))
         return "\n".join(lines)
 
 

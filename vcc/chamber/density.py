@@ -90,6 +90,13 @@ def wall_margin(radius: np.ndarray, rho: np.ndarray, zones: MultiScaleZones) -> 
     return MARGIN_DIAMETERS * 2.0 * float(r.mean())
 
 
+def _trimmed(zones: MultiScaleZones, r_out: float) -> MultiScaleZones:
+    """``zones`` with the outer zone ending at ``r_out`` [m] (the lateral wall less the margin)."""
+    zs = zones.zones
+    return MultiScaleZones(tuple(type(z)(z.outer_radius, z.factor) for z in zs[:-1])
+                           + (type(zs[-1])(r_out, zs[-1].factor),), zones.centre)
+
+
 def porosity_of_arrays(x: np.ndarray, radius: np.ndarray, zones: MultiScaleZones, r_wall: float, z0: float,
                        z1: float, sector: float = FULL_CIRCLE, margin: float | None = None) -> SpecimenPorosity:
     """The measured porosity of grains (centres x [m], radii [m]) in a chamber of lateral wall radius r_wall
@@ -103,8 +110,7 @@ def porosity_of_arrays(x: np.ndarray, radius: np.ndarray, zones: MultiScaleZones
     zs = zones.zones
     if r_out <= (zs[-2].outer_radius if len(zs) > 1 else 0.0):
         raise ValueError(f"chamber wall at r = {r_wall:.4g} m less the margin {margin:.4g} m leaves no outer zone")
-    trimmed = MultiScaleZones(tuple(type(z)(z.outer_radius, z.factor) for z in zs[:-1])
-                              + (type(zs[-1])(r_out, zs[-1].factor),), zones.centre)
+    trimmed = _trimmed(zones, r_out)
     za, zb = z0 + margin, z1 - margin
     por = porosity_by_zone(x, radius, trimmed, (za, zb))
     frac = sector_fraction(sector)
@@ -166,8 +172,7 @@ def depth_profile_of_arrays(x: np.ndarray, radius: np.ndarray, zones: MultiScale
     edges = np.linspace(zb, za, layers + 1)          # top first
     zs = zones.zones
     r_out = r_wall - margin
-    trimmed = MultiScaleZones(tuple(type(z)(z.outer_radius, z.factor) for z in zs[:-1])
-                              + (type(zs[-1])(r_out, zs[-1].factor),), zones.centre)
+    trimmed = _trimmed(zones, r_out)
     frac = sector_fraction(sector)
     tag = trimmed.zone_of(rho, clip=True)
     per_zone, overall, grains = [], [], []
@@ -191,10 +196,11 @@ def depth_profile(sim, zones: MultiScaleZones, sector: float = FULL_CIRCLE, marg
     return sim.domain.allgather(res)[0]
 
 
-def describe_depth(p: DepthProfile) -> str:
-    """One line: zone 0's porosity down the layers and its range."""
-    return (f"zone 0 by depth ({p.thickness * 1e3:.0f} mm layers from the top): "
-            + " ".join(f"{z[0]:.3f}" for z in p.zones) + f" (range {p.range(0):.3f})")
+def describe_depth(p) -> str:
+    """One line: zone 0's porosity down the layers and its range (a DepthProfile or its to_dict())."""
+    d = p.to_dict() if isinstance(p, DepthProfile) else p
+    return (f"zone 0 by depth ({d['thickness_m'] * 1e3:.0f} mm layers from the top): "
+            + " ".join(f"{z[0]:.3f}" for z in d["zone_porosity"]) + f" (range {d['zone0_range']:.3f})")
 
 
 def chamber_geometry(walls):

@@ -7,6 +7,7 @@ import sys
 from domain import make_domain
 
 from vcc.chamber import estimate
+from vcc.chamber.density import describe_depth
 from vcc.chamber.run import run_job
 from vcc.cli.common import chamber_job_or_error, error, output_folder, seconds_at_least, positive_int
 from vcc.io.progress import DEFAULT_EVERY, ProgressBar
@@ -83,10 +84,8 @@ def print_summary(s: dict) -> None:
     print(f"vcc run: {s['job']}: {s['particles']} grains on {s['ranks']} rank(s); consolidated "
           f"{'(converged)' if c['converged'] else '(NOT converged)'} to porosity {c['porosity']:.4f}, "
           f"Dr {100 * c['relative_density']:.1f} %")
-    dp = c.get("depth_profile")
-    if dp:
-        print(f"vcc run: zone 0 porosity by depth ({1e3 * dp['thickness_m']:.0f} mm layers from the top): "
-              + " ".join(f"{z[0]:.3f}" for z in dp["zone_porosity"]) + f" (range {dp['zone0_range']:.3f})")
+    if c.get("depth_profile"):
+        print(f"vcc run: {describe_depth(c['depth_profile'])}")
     st, corr, p = s["steady"], s["correlation"], s["penetration"]
     if s.get("interrupted"):
         print(f"vcc run: INTERRUPTED during penetration at depth {p['depth_reached']:.4f} of "
