@@ -289,6 +289,39 @@ def job_differences(ck_or_path, job: Job) -> list:
             if saved.get(k) != now.get(k)]
 
 
+# job keys that act only after consolidation (every BC is consolidated under BC1; the job's BC and the top
+# plate's penetration mode come after), and the case's name: two jobs that differ in these alone make the same
+# consolidated specimen, bit for bit
+AFTER_CONSOLIDATION_KEYS = ("name", "description", "boundary.bc", "boundary.top_during_penetration")
+
+
+def specimen_differences(ck_or_path, job: Job) -> list:
+    """job_differences that change the consolidated specimen (all but AFTER_CONSOLIDATION_KEYS)."""
+    return [d for d in job_differences(ck_or_path, job) if d.split(":", 1)[0] not in AFTER_CONSOLIDATION_KEYS]
+
+
+def chamber_from_specimen(path: str, job: Job, domain=None, verbose: bool = False):
+    """The chamber of ``job`` ready to penetrate, from another job's consolidated checkpoint ``path``
+    (<name>_consolidated.h5 of a BC1 job that differs from ``job`` only in AFTER_CONSOLIDATION_KEYS): restarted
+    as that BC1 run (bit for bit), then switched to the job's BC, which is what ``job`` run from the beginning
+    does after its own (identical) BC1 consolidation. Refused, naming the keys, for any other checkpoint."""
+    ck = read_checkpoint(path, data=False)
+    diff = specimen_differences(ck, job)
+    if diff:
+        raise ValueError(f"specimen {path}: not the specimen of job {job.name!r} ({'; '.join(diff)}); refused")
+    text = ck.attrs.get("meta_job_toml")
+    if ck.stage is not None or loads_job(text).boundary.bc != "BC1":
+        raise ValueError(f"specimen {path}: not the consolidated checkpoint of a BC1 job (a BC1 consolidation, "
+                         "before any other BC is switched on, is the specimen every BC starts from); refused")
+    bd = job.boundary
+    sim = restart_chamber(path, job.contact_model(), "BC1", bd.sigma_v, bd.sigma_h, job.chamber.sector,
+                          wall_contact=job.wall_contact_model(), domain=domain,
+                          tolerance=job.consolidation.stress_tolerance, verbose=verbose, job=job,
+                          allow_job_differences=True)
+    switch_boundary(sim, bd.bc)
+    return sim
+
+
 def restart_chamber(path: str, contact, bc: str, sigma_v, sigma_h, sector: float = FULL_CIRCLE, wall_contact=None,
                     cone_contacts=None, domain=None, tolerance: float = 0.01, verbose: bool = False, job=None,
                     allow_job_differences: bool = False):

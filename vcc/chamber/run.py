@@ -29,7 +29,8 @@ from vcc.analysis.shape import plot_histograms
 from vcc.chamber.job import dumps_job, loads_job
 from vcc.chamber.checkpoints import JobCheckpoints, newest_checkpoint
 from vcc.chamber.penetrate import penetrate, penetrometer_from_job, penetrometer_walls
-from vcc.chamber.prepare import report_from_dict, restart_chamber, run_consolidation
+from vcc.chamber.consolidate import consolidation_stage_text
+from vcc.chamber.prepare import chamber_from_specimen, report_from_dict, restart_chamber, run_consolidation
 from vcc.chamber.results import classify_results, read_series, write_results
 from vcc.chamber.preflight import domain_of, preflight, write_json
 from vcc.engine.failure import write_state
@@ -126,8 +127,45 @@ class _Beating:
             self.progress.close()
 
 
+def _from_specimen(job, path: str, out_dir: str, domain, verbose: bool):
+    """The chamber from another job's consolidated specimen (chamber_from_specimen), with that job's consolidation
+    report as this job's (its BC and name put in, the source named) and this job's own consolidated checkpoint,
+    so that --resume and the results read as for a run that consolidated itself."""
+    sim = chamber_from_specimen(path, job, domain=domain, verbose=verbose)
+    src = os.path.join(os.path.dirname(os.path.abspath(path)),
+                       os.path.basename(path).replace("_consolidated.h5", "_consolidation.json"))
+    with open(src) as fh:
+        report = json.load(fh)
+    report["job"] = job.to_dict()
+    report["specimen_from"] = {"checkpoint": os.path.abspath(path), "report": src,
+                               "note": "consolidated once for both (every BC is consolidated under BC1)",
+                               "stage_seconds": report.get("stage_seconds", {})}
+    # this process made no specimen: its timing starts at the penetration (the source's is kept above)
+    report["stage_seconds"] = {"generation": 0.0, "consolidation": 0.0}
+    report["phase_seconds"] = {}
+    report["consolidation"]["bc"] = job.boundary.bc
+    report["consolidation"]["stage"] = consolidation_stage_text(job.boundary.bc)
+    report["errors"] = []
+    sim.checkpoint_meta = {"job_toml": dumps_job(job), "job_name": job.name, "stage": "penetration"}
+    if verbose:
+        print(f"vcc run: the specimen is {path}'s (consolidated under BC1, switched to {job.boundary.bc}); no "
+              "generation or consolidation of its own", flush=True)
+    try:
+        write_checkpoint(sim, os.path.join(out_dir, f"{job.name}_consolidated.h5"))
+    except OSError as err:
+        report["errors"].append(str(err))
+    if sim.domain.rank == 0:
+        jpath = os.path.join(out_dir, f"{job.name}_consolidation.json")
+        try:
+            guarded_write(jpath, write_json, jpath, report)
+        except OSError as err:
+            report["errors"].append(str(err))
+    return sim, report_from_dict(report["consolidation"]), report
+
+
 def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool = True,
-            pictures: bool = True, resume: bool = False, lock: bool = True, watchdog: float | None = None) -> dict:
+            pictures: bool = True, resume: bool = False, lock: bool = True, watchdog: float | None = None,
+            specimen: str | None = None) -> dict:
     """Run ``job`` end to end; returns the summary dict (also written as <name>_summary.json on rank 0).
 
     Before any step: preflight (one job on all ranks, the folder writable with room, the run lock). Checkpoints
@@ -137,7 +175,10 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
     final checkpoint is written first, then the results, the pictures and the summary; a write that fails
     (full disk, ...) is reported in ``summary['errors']`` and does not stop the others. ``watchdog`` [s]: no
     progress on a rank for that long aborts every rank, naming the rank and the stage, after a per-rank
-    state dump <name>_stalled[.rankR].h5 when the simulation exists (None or 0: no watchdog)."""
+    state dump <name>_stalled[.rankR].h5 when the simulation exists (None or 0: no watchdog). ``specimen``:
+    the consolidated checkpoint of a BC1 job that differs from this one only in what acts after consolidation
+    (vcc.chamber.prepare.chamber_from_specimen; its <name>_consolidation.json beside it): a run that starts
+    from the beginning penetrates that specimen instead of making the same one again."""
     domain = domain_of(domain)
     held = preflight(job, out_dir, domain, lock=lock)
     dog = None
@@ -150,7 +191,7 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
         dog = Watchdog(watchdog, on_stall=dump).start()
         progress = _Beating(progress, dog)
     try:
-        return _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder)
+        return _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder, specimen)
     finally:
         if dog is not None:
             dog.stop()
@@ -158,7 +199,7 @@ def run_job(job, out_dir: str = "out", domain=None, progress=None, verbose: bool
             held.release()
 
 
-def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) -> dict:
+def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder, specimen=None) -> dict:
     t0 = time.perf_counter()
     checkpoints = JobCheckpoints(out_dir, job.name, job.run.checkpoint_every)
     ck_path, ck = newest_checkpoint(out_dir, job.name, verbose=verbose) if resume else (None, None)
@@ -180,6 +221,9 @@ def _run_job(job, out_dir, domain, progress, verbose, pictures, resume, holder) 
         with open(os.path.join(out_dir, f"{job.name}_consolidation.json")) as fh:
             report = json.load(fh)
         rep = report_from_dict(report["consolidation"])
+    elif specimen is not None and ck is None:
+        sim, rep, report = _from_specimen(job, specimen, out_dir, domain, verbose)
+        _save_partial(sim, partial.format("consolidated"), _snapshot(sim), None)
     else:
         sim, _, rep, report = run_consolidation(job, out_dir, domain=domain, verbose=verbose, progress=progress,
                                                 checkpoints=checkpoints, resume=(ck_path, ck) if ck else None,

@@ -65,6 +65,7 @@ from vcc.analysis.robertson import classify_arrays, plot_chart_points
 from vcc.chamber import estimate as chamber_estimate
 from vcc.chamber.job import SECTIONS, Job, check_file_name, dumps_job, job_from_dict
 from vcc.chamber.preflight import job_digest, same_job
+from vcc.chamber.prepare import specimen_differences
 from vcc.chamber.results import read_case_row
 from vcc.chamber.run import run_job
 from vcc.io import csvmeta
@@ -410,6 +411,28 @@ def case_status(out_dir, case: Case, summary_dir=None) -> str:
     return "pending"
 
 
+def specimen_donor(study: Study, out_dir, case: Case):
+    """(name, consolidated checkpoint) of an earlier BC1 case of the study whose consolidated specimen is the
+    one ``case`` would make (its job differs only in what acts after consolidation:
+    vcc.chamber.prepare.AFTER_CONSOLIDATION_KEYS), or None. A BC3 case beside its BC1 case then penetrates
+    the same specimen instead of generating and consolidating it again (a third of a full-size case's time)."""
+    for other in study.cases:
+        if other.name == case.name:
+            return None
+        if other.job.boundary.bc != "BC1":
+            continue
+        folder = case_folder(out_dir, other)
+        path = os.path.join(folder, f"{other.job.name}_consolidated.h5")
+        if not (os.path.exists(path) and os.path.exists(os.path.join(folder, f"{other.job.name}_consolidation.json"))):
+            continue
+        try:
+            if not specimen_differences(path, case.job):
+                return other.name, path
+        except (OSError, ValueError, KeyError):
+            continue
+    return None
+
+
 def run_study(study: Study, out_dir, summary_dir=None, *, pictures: bool = True, progress_factory=None,
               watchdog: float | None = None, verbose: bool = True) -> dict:
     """Run the cases one after another on every rank of the launch; returns {case: status} after the run.
@@ -438,12 +461,15 @@ def run_study(study: Study, out_dir, summary_dir=None, *, pictures: bool = True,
                       "skipped", flush=True)
             continue
         resume = world.any(status[case.name] == "interrupted")
+        donor = None if resume else specimen_donor(study, out_dir, case)
         if lead and verbose:
             print(f"{head}: {'resuming from its newest checkpoint' if resume else 'running'} on {world.size} "
-                  f"rank(s) in {case_folder(out_dir, case)}", flush=True)
+                  f"rank(s) in {case_folder(out_dir, case)}"
+                  + (f", on the specimen of case {donor[0]!r}" if donor else ""), flush=True)
         progress = progress_factory() if progress_factory is not None else None
         summary = run_job(case.job, case_folder(out_dir, case), domain=make_domain(None), progress=progress,
-                          verbose=lead and verbose, pictures=pictures, resume=resume, watchdog=watchdog)
+                          verbose=lead and verbose, pictures=pictures, resume=resume, watchdog=watchdog,
+                          specimen=donor[1] if donor else None)
         if lead:
             st = summary.get("steady", {})
             if verbose and "qc" in st:
