@@ -37,7 +37,7 @@ from vcc.engine.particles import Particles
 from vcc.engine.simulation import RunSettings, Simulation
 from vcc.engine.timestep import stable_time_step
 from vcc.engine.walls import CylinderWall
-from vcc.lab.measure import max_overlap_ratio
+from vcc.lab.measure import growth_bound, max_overlap_ratio
 
 
 # the largest factor step between neighbouring grains (scaling.graded_zones): a x1.29 step measured no denser
@@ -292,7 +292,8 @@ def aim_volume(sim, spec: SpecimenSpec, walls, goal: float) -> float:
 
 def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float = 0.1, max_stages: int = 20000,
              steps_per_stage: int = 50, settle_steps: int = 3000, dt_safety: float = 0.2, n_rings: int = 1,
-             local_damping: float = 0.7, max_overlap: float = 0.005, max_growth: float = 0.03,
+             local_damping: float = 0.7, max_overlap: float = 0.005, hard_overlap: float = 0.02,
+             overlap_allowance: float = 1e-3, max_growth: float = 0.03,
              min_growth: float = 1e-3, max_stall: int = 20, loosen: float = 0.06, strain_per_step: float = 2e-6, domain=None,
              verbose: bool = True, progress=None, shape=None, wall_contact: ContactModel | None = None,
              rotation: str | None = None, density_scale: float = 1.0, time_step_contacts: dict | None = None,
@@ -396,23 +397,30 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
     top, rings = walls[1], [w for w in walls if isinstance(w, CylinderWall)]
     s = sim.state
     if phase == "expand":
-        # grow fast while the grains are apart, then by small steps so that no stage pushes overlaps beyond
-        # max_overlap (a stage's growth becomes overlap at once: energy injected without time to relax)
+        # each stage grows the grains by as much as keeps all but overlap_allowance x N pairs below max_overlap
+        # and every pair below hard_overlap (growth_bound: a stage's growth becomes overlap at once, energy
+        # injected without time to relax), at most max_growth, at least min_growth; where that fails already
+        # the packing relaxes a stage first (at most max_stall stages in a row). A few pairs are let above the
+        # soft limit because one worst pair held the whole packing back (studies/generation). The time step
+        # follows the grains' size (it is proportional to it), so that a stage's steps relax the packing as
+        # much at the end as at the start.
         grown, k, stalled = float(counters["grown"]), int(counters["k"]), int(counters["stalled"])
+        allowed = int(overlap_allowance * sim.n_global)
+        dt_contacts = {"grain contact": generation_contact(contact, friction_during, "expand"), "wall": wc}
         while grown < total * (1.0 - 1e-12) and k < max_stages:
-            ov = max_overlap_ratio(sim)
-            room = max_overlap - ov
-            if room <= 0.0 and stalled < max_stall:
-                # overlaps above the limit: let the packing relax before growing again
+            bound = growth_bound(sim, max_overlap, hard_overlap, allowed, max_growth)
+            if bound <= 1.0 and stalled < max_stall:
                 stalled += 1
                 sim.run(steps_per_stage)
                 k += 1
                 save(sim, ("expand", {"grown": grown, "k": k, "stalled": stalled}))
                 continue
             stalled = 0
-            g = min(1.0 + max(0.5 * room, min_growth), 1.0 + max_growth, total / grown)
+            g = min(max(bound, 1.0 + min_growth), 1.0 + max_growth, total / grown)
             sim.scale_radii(g)
             grown *= g
+            sim.set_time_step(stable_time_step(dt_safety, dt_contacts, radii * (grown / total), spec.density,
+                                               density_scale, rotates=rotation != "fixed").dt)
             sim.run(steps_per_stage)
             k += 1
             if progress:
