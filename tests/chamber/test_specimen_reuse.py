@@ -8,7 +8,7 @@ import pytest
 
 from harness import DATA
 
-from vcc.chamber.job import load_job
+from vcc.chamber.job import dumps_job, load_job
 from vcc.chamber.prepare import chamber_from_specimen, specimen_differences
 from vcc.chamber.run import run_job
 
@@ -57,3 +57,19 @@ def test_only_a_bc1_specimen_is_lent(runs):
     base, *_ = runs
     with pytest.raises(ValueError, match="BC1"):
         chamber_from_specimen(str(base / "bc3" / "tiny_bc3_consolidated.h5"), _job("BC1"))
+
+
+def test_vcc_run_refuses_a_wrong_specimen_before_any_work(runs, tmp_path, capsys):
+    from vcc.cli import run as cli_run
+
+    base, *_ = runs
+    out = tmp_path / "out"
+    job = tmp_path / "tiny_bc1.toml"
+    job.write_text(dumps_job(_job("BC1")))
+    bad = str(base / "bc3" / "tiny_bc3_consolidated.h5")
+    assert cli_run.main([str(job), "--out", str(out), "--specimen", bad, "--quiet"]) == 2
+    err = capsys.readouterr().err
+    assert "specimen" in err and bad in err and "BC1" in err
+    assert cli_run.main([str(job), "--out", str(out), "--specimen", str(tmp_path / "none.h5"), "--quiet"]) == 2
+    assert "no such file" in capsys.readouterr().err
+    assert not list(out.glob("*.h5"))

@@ -289,10 +289,12 @@ def job_differences(ck_or_path, job: Job) -> list:
             if saved.get(k) != now.get(k)]
 
 
-# job keys that act only after consolidation (every BC is consolidated under BC1; the job's BC and the top
-# plate's penetration mode come after), and the case's name: two jobs that differ in these alone make the same
+# job keys that act only after consolidation (every BC is consolidated under BC1; the job's BC, the top
+# plate's penetration mode and how deep the cone goes come after; the cone's springs and the grains set the
+# time step, so its other keys stay), and the case's name: two jobs that differ in these alone make the same
 # consolidated specimen, bit for bit
-AFTER_CONSOLIDATION_KEYS = ("name", "description", "boundary.bc", "boundary.top_during_penetration")
+AFTER_CONSOLIDATION_KEYS = ("name", "description", "boundary.bc", "boundary.top_during_penetration", "cone.depth",
+                            "cone.field_depths")
 
 
 def specimen_differences(ck_or_path, job: Job) -> list:
@@ -300,19 +302,30 @@ def specimen_differences(ck_or_path, job: Job) -> list:
     return [d for d in job_differences(ck_or_path, job) if d.split(":", 1)[0] not in AFTER_CONSOLIDATION_KEYS]
 
 
-def chamber_from_specimen(path: str, job: Job, domain=None, verbose: bool = False):
-    """The chamber of ``job`` ready to penetrate, from another job's consolidated checkpoint ``path``
-    (<name>_consolidated.h5 of a BC1 job that differs from ``job`` only in AFTER_CONSOLIDATION_KEYS): restarted
-    as that BC1 run (bit for bit), then switched to the job's BC, which is what ``job`` run from the beginning
-    does after its own (identical) BC1 consolidation. Refused, naming the keys, for any other checkpoint."""
+def check_specimen(path: str, job: Job) -> None:
+    """Refuse (ValueError naming the file and the keys) a checkpoint that is not a specimen ``job`` may start
+    from: the consolidated checkpoint (<name>_consolidated.h5) of a BC1 job that differs from ``job`` only in
+    AFTER_CONSOLIDATION_KEYS."""
+    if not os.path.isfile(path):
+        raise ValueError(f"specimen {path}: no such file (a <name>_consolidated.h5 of a BC1 job)")
     ck = read_checkpoint(path, data=False)
     diff = specimen_differences(ck, job)
     if diff:
         raise ValueError(f"specimen {path}: not the specimen of job {job.name!r} ({'; '.join(diff)}); refused")
-    text = ck.attrs.get("meta_job_toml")
-    if ck.stage is not None or loads_job(text).boundary.bc != "BC1":
+    if ck.stage is not None or loads_job(ck.attrs["meta_job_toml"]).boundary.bc != "BC1":
         raise ValueError(f"specimen {path}: not the consolidated checkpoint of a BC1 job (a BC1 consolidation, "
                          "before any other BC is switched on, is the specimen every BC starts from); refused")
+    report = path[: -len("_consolidated.h5")] + "_consolidation.json" if path.endswith("_consolidated.h5") else None
+    if report is None or not os.path.isfile(report):
+        raise ValueError(f"specimen {path}: its consolidation report ({report or '<name>_consolidation.json'}) "
+                         "is not beside it; refused")
+
+
+def chamber_from_specimen(path: str, job: Job, domain=None, verbose: bool = False):
+    """The chamber of ``job`` ready to penetrate, from another job's consolidated checkpoint ``path``
+    (check_specimen): restarted as that BC1 run (bit for bit), then switched to the job's BC, which is what
+    ``job`` run from the beginning does after its own (identical) BC1 consolidation."""
+    check_specimen(path, job)
     bd = job.boundary
     sim = restart_chamber(path, job.contact_model(), "BC1", bd.sigma_v, bd.sigma_h, job.chamber.sector,
                           wall_contact=job.wall_contact_model(), domain=domain,

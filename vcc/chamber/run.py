@@ -132,8 +132,7 @@ def _from_specimen(job, path: str, out_dir: str, domain, verbose: bool):
     report as this job's (its BC and name put in, the source named) and this job's own consolidated checkpoint,
     so that --resume and the results read as for a run that consolidated itself."""
     sim = chamber_from_specimen(path, job, domain=domain, verbose=verbose)
-    src = os.path.join(os.path.dirname(os.path.abspath(path)),
-                       os.path.basename(path).replace("_consolidated.h5", "_consolidation.json"))
+    src = os.path.abspath(path)[: -len("_consolidated.h5")] + "_consolidation.json"   # check_specimen found it
     with open(src) as fh:
         report = json.load(fh)
     report["job"] = job.to_dict()

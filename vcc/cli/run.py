@@ -8,6 +8,7 @@ from domain import make_domain
 
 from vcc.chamber import estimate
 from vcc.chamber.density import describe_depth
+from vcc.chamber.prepare import check_specimen
 from vcc.chamber.run import run_job
 from vcc.cli.common import chamber_job_or_error, error, output_folder, seconds_at_least, positive_int
 from vcc.io.progress import DEFAULT_EVERY, ProgressBar
@@ -34,6 +35,10 @@ def build_parser() -> argparse.ArgumentParser:
     r.add_argument("--resume", action="store_true", help="continue from the newest valid checkpoint in OUT "
                    "(OUT/<name>_checkpoint_<step>.h5, written every run.checkpoint_every steps; any rank count): "
                    "the same bits as the uninterrupted run")
+    r.add_argument("--specimen", metavar="CONSOLIDATED.h5", default=None,
+                   help="penetrate the consolidated specimen of a BC1 job that differs from JOB only in the BC (or "
+                   "the top plate's penetration mode): <name>_consolidated.h5 with its _consolidation.json beside "
+                   "it; every BC is consolidated under BC1, so this is the specimen JOB would make (bit for bit)")
     return r
 
 
@@ -55,6 +60,8 @@ def main(argv=None) -> int:
     lead = domain.rank == 0
     try:   # what the run would refuse on the way (vcc check's checks), refused before any step
         est = estimate.estimate(job, ranks=domain.size)
+        if args.specimen is not None:
+            check_specimen(args.specimen, job)
     except ValueError as exc:
         return error("run", exc) if lead else 2
     long = estimate.long_job_warning(est.seconds, est.ranks, est.rate)
@@ -63,7 +70,7 @@ def main(argv=None) -> int:
     bar = ProgressBar(enabled=lead and not args.quiet, every=args.progress_every)
     try:
         summary = run_job(job, args.out, domain=domain, progress=bar, verbose=lead, pictures=not args.no_pictures,
-                          resume=args.resume, watchdog=args.watchdog or None)
+                          resume=args.resume, watchdog=args.watchdog or None, specimen=args.specimen)
     except (OSError, ValueError) as exc:     # preflight: the same error on every rank, before any step
         if lead:
             print(f"vcc run: error: {exc}", file=sys.stderr)
