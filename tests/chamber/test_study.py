@@ -177,6 +177,15 @@ def test_the_enel_ismes_study_is_the_validation_matrix():
     assert all(c.job.chamber.rotational_order == 4 for c in sectors)
 
 
+def test_each_bc3_case_penetrates_its_bc1_siblings_specimen_and_nothing_else_is_lent():
+    from vcc.chamber.study import specimen_lender
+
+    study = load_study(ENEL)
+    lenders = {c.name: getattr(specimen_lender(study, c), "name", None) for c in study.cases}
+    assert lenders == {"bc1_122": None, "bc3_122": "bc1_122", "bc1_212": None, "bc3_212": "bc1_212",
+                       "bc1_313": None, "bc3_313": "bc1_313", "bc1_122_360deg": None}
+
+
 def test_a_record_from_before_a_physics_key_is_not_todays_job():
     """A study record written before zones.transition_ratio / chamber.sector_boundary /
     consolidation.generation_compression / generation_layout existed ran sharp zones between symmetry planes,

@@ -65,7 +65,7 @@ from vcc.analysis.robertson import classify_arrays, plot_chart_points
 from vcc.chamber import estimate as chamber_estimate
 from vcc.chamber.job import SECTIONS, Job, check_file_name, dumps_job, job_from_dict
 from vcc.chamber.preflight import job_digest, same_job
-from vcc.chamber.prepare import specimen_differences
+from vcc.chamber.prepare import AFTER_CONSOLIDATION_KEYS, check_specimen
 from vcc.chamber.results import read_case_row
 from vcc.chamber.run import run_job
 from vcc.io import csvmeta
@@ -411,26 +411,46 @@ def case_status(out_dir, case: Case, summary_dir=None) -> str:
     return "pending"
 
 
-def specimen_donor(study: Study, out_dir, case: Case):
-    """(name, consolidated checkpoint) of an earlier BC1 case of the study whose consolidated specimen is the
-    one ``case`` would make (its job differs only in what acts after consolidation:
-    vcc.chamber.prepare.AFTER_CONSOLIDATION_KEYS), or None. A BC3 case beside its BC1 case then penetrates
-    the same specimen instead of generating and consolidating it again (a third of a full-size case's time)."""
+def specimen_lender(study: Study, case: Case) -> Case | None:
+    """The first earlier BC1 case of the study whose job makes the specimen ``case`` would make (they differ only
+    in what acts after consolidation: vcc.chamber.prepare.AFTER_CONSOLIDATION_KEYS), or None."""
+    job = _flat_job(case.job)
     for other in study.cases:
         if other.name == case.name:
             return None
-        if other.job.boundary.bc != "BC1":
-            continue
-        folder = case_folder(out_dir, other)
-        path = os.path.join(folder, f"{other.job.name}_consolidated.h5")
-        if not (os.path.exists(path) and os.path.exists(os.path.join(folder, f"{other.job.name}_consolidation.json"))):
-            continue
-        try:
-            if not specimen_differences(path, case.job):
-                return other.name, path
-        except (OSError, ValueError, KeyError):
-            continue
+        if other.job.boundary.bc == "BC1":
+            theirs = _flat_job(other.job)
+            if all(job.get(k) == theirs.get(k) for k in set(job) | set(theirs) if k not in AFTER_CONSOLIDATION_KEYS):
+                return other
     return None
+
+
+def _flat_job(job: Job) -> dict:
+    out, todo = {}, [("", job.to_dict())]
+    while todo:
+        prefix, d = todo.pop()
+        for k, v in d.items():
+            if isinstance(v, dict):
+                todo.append((f"{prefix}{k}.", v))
+            else:
+                out[f"{prefix}{k}"] = v
+    return out
+
+
+def specimen_donor(study: Study, out_dir, case: Case):
+    """(name, consolidated checkpoint) of the case that lends ``case`` its specimen (specimen_lender) once that
+    case's consolidated checkpoint and report are in ``out_dir`` and the checkpoint's own job is the lender's
+    specimen (vcc.chamber.prepare.check_specimen), or None. A BC3 case beside its BC1 case then penetrates the
+    same specimen instead of generating and consolidating it again (a third of a full-size case's time)."""
+    other = specimen_lender(study, case)
+    if other is None:
+        return None
+    path = os.path.join(case_folder(out_dir, other), f"{other.job.name}_consolidated.h5")
+    try:
+        check_specimen(path, case.job)
+    except (OSError, ValueError, KeyError):
+        return None
+    return other.name, path
 
 
 def run_study(study: Study, out_dir, summary_dir=None, *, pictures: bool = True, progress_factory=None,
@@ -770,8 +790,12 @@ def print_plan(study: Study, out_dir, ranks: int, file=sys.stdout) -> None:
     for case in study.cases:
         est = chamber_estimate.estimate(case.job, ranks=ranks)
         st = case_status(out_dir, case)
+        lender = specimen_lender(study, case)
+        # a case on a lent specimen only penetrates
+        seconds = est.penetration_seconds if lender is not None else est.seconds
         if st != "done":
-            total += est.seconds
+            total += seconds
         ov = ", ".join(f"{k} = {v}" for k, v in case.overrides[len(study.common):])
-        print(f"  {case.name:28s} {st:11s} {est.particles:9d} grains  ~{est.seconds / 3600:.3g} h   {ov}", file=file)
+        lent = f"   (on {lender.name}'s specimen)" if lender is not None else ""
+        print(f"  {case.name:28s} {st:11s} {est.particles:9d} grains  ~{seconds / 3600:.3g} h   {ov}{lent}", file=file)
     print(f"  left to run: ~{total / 3600:.3g} h on {ranks} rank(s) (vcc check's estimate)", file=file)
