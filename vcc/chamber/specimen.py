@@ -9,7 +9,9 @@
 3. The radii grow back to full size in stages with reduced sliding friction and local damping inside a
    chamber enlarged so that the packing is still loose (porosity ``porosity + loosen``): radius expansion
    as in PFC, which cannot by itself reach a dense target in a small chamber, where the walls' loose layers
-   take a large share of the volume.
+   take a large share of the volume. Each stage grows the grains by what the neighbour list allows
+   (vcc.lab.measure.growth_bound: a few pairs past ``max_overlap``, none past ``hard_overlap``), and the time
+   step grows with them.
 4. The chamber then shrinks isotropically (top plate down, lateral wall in, at one strain rate; every grain
    moved with the walls' strain, ``compression``) with the reduced friction until the porosity MEASURED inside the
    walls' loose layer (vcc.chamber.density) is the target plus ``approach``; friction is restored and the
