@@ -110,10 +110,11 @@ BASE_BYTES_PER_RANK = 160e6      # [B] interpreter + numpy + compiled kernels (m
 CONSOLIDATION_CROSSINGS = 100.0  # wave crossings of max(D, H) to consolidate (an estimate)
 # the defaults of vcc.chamber.specimen.generate that set its step count (tests/chamber/test_config.py keeps them equal)
 GENERATION = {"steps_per_stage": 50, "settle_steps": 3000, "loosen": 0.06, "strain_per_step": 2e-6}
-# radius-expansion stages, measured (2026-12-25, studies/uniformity): 2,300 for the full-size 90 deg sector of
-# enel_ismes_bc1_122 (15,175 grains, stratified layout; 2,690 with the random one), 1,230 for a 3,300-grain
-# test cylinder; the growth per stage is capped by the overlap left, so the count grows slowly with size
-EXPANSION_STAGES = 2300
+# radius-expansion stages, measured: 844 for the full-size 90 deg sector of enel_ismes (bc1_212, 15,175 grains,
+# 2026-12-25 afternoon, with the growth bound of vcc.lab.measure.growth_bound and the time step growing with the
+# grains; 752 for the small chamber's 90 deg sector of 2,757 grains); before that rule 2,300 (bc1_122, the same
+# sector) and 1,719: the count grows slowly with size
+EXPANSION_STAGES = 850
 LONG_JOB_SECONDS = 86400.0       # a job longer than this on the given ranks gets a warning
 
 
