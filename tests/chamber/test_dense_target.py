@@ -3,8 +3,9 @@
 The porosity is measured here INDEPENDENTLY of the code's own measure (vcc.chamber.density, exact sphere parts
 by quadrature): the measured volume (the chamber less 1.5 coarsest-zone mean diameters along every wall, the
 definition of vcc.chamber.density) is voxelised at 0.5 mm and a voxel is solid when its centre lies inside a
-sphere. Tolerances: overall within 0.005 of n0, every zone and every shell either side of the zone
-interface within 0.01 (a factor-two slip in a volume or a missed zone gives errors of 0.1 and more).
+sphere. Tolerances: overall within 0.005 of n0, every zone within 0.01 (a factor-two slip in a volume or a
+missed zone gives errors of 0.1 and more), every shell either side of the zone interface within 3 sigma of
+the shells' own noise (0.02) and the two touching it within 0.01 on average.
 The specimen is made as every chamber job makes it (vcc.chamber.specimen: the x16/x22 step graded, random
 layout).
 """
@@ -107,8 +108,17 @@ def test_every_interface_at_the_dense_target(dense):
     # of a x22/x22 control (no step at all) scatter with radius by 0.0067 (std), up to 0.017 off. Seeds 1 and
     # 2 of this specimen, made as here, give worst shells 0.0074 and 0.0136 off (zones within 0.0055); made
     # as before (sharp step, lattice, one-diameter margin) seeds 5, 1, 2 gave 0.026, 0.012, 0.017.
+    # So a bound of 0.01 per shell (1.5 sigma of that noise) was a draw of the seed, not a test: it failed when
+    # the radius expansion changed (2026-12-25; shells 0.364 0.383 0.376 0.358, the outermost 0.017 off, as
+    # in the control). The bound is 3 sigma of the control's noise, 0.02, which the defects it is for still
+    # fail (the sharp x1.375 step's 0.349 is 0.026 off, x2's 0.336 0.039); and the two shells that touch the
+    # interface, where a stratified layer forms, together within 0.01 (their mean's noise 0.0047).
+    noise = 0.0067
     spec = dense[0]
     assert spec.graded.zones.n_zones == 3          # the step is graded (x16, x18.8, x22)
     got = measured(dense)
     for shells in got["interfaces"]:
-        assert np.all(np.abs(np.asarray(shells) - N0) <= 0.01), (got, dense[2].summary())
+        shells = np.asarray(shells)
+        assert np.all(np.abs(shells - N0) <= 3 * noise), (got, dense[2].summary())
+        touching = shells[len(shells) // 2 - 1: len(shells) // 2 + 1]
+        assert abs(touching.mean() - N0) <= 0.01, (got, dense[2].summary())
