@@ -277,6 +277,11 @@ def _flat(d: dict, prefix: str = "") -> dict:
     return out
 
 
+def job_keys(job: Job) -> dict:
+    """{'section.key': value} of every key of ``job`` (its to_dict flattened)."""
+    return _flat(job.to_dict())
+
+
 def job_differences(ck_or_path, job: Job) -> list:
     """Keys (``section.key: file value -> job value``) where ``job`` differs from the job a checkpoint was
     written by (its meta_job_toml); ['(the checkpoint records no job)'] for a file without one."""

@@ -403,9 +403,9 @@ def generate(spec: SpecimenSpec, contact: ContactModel, friction_during: float =
         # and every pair below hard_overlap (growth_bound: a stage's growth becomes overlap at once, energy
         # injected without time to relax), at most max_growth, at least min_growth; where that fails already
         # the packing relaxes a stage first (at most max_stall stages in a row). A few pairs are let above the
-        # soft limit because one worst pair held the whole packing back (studies/generation). The time step
-        # follows the grains' size (it is proportional to it), so that a stage's steps relax the packing as
-        # much at the end as at the start.
+        # soft limit because one worst pair held the whole packing back. The time step follows the grains' size
+        # (it is proportional to it), so that a stage's steps relax the packing as much at the end as at the
+        # start. Small chamber's 90 deg sector: 1,719 stages before, 917 with the time step alone, 752 with both.
         grown, k, stalled = float(counters["grown"]), int(counters["k"]), int(counters["stalled"])
         allowed = int(overlap_allowance * sim.n_global)
         dt_contacts = {"grain contact": generation_contact(contact, friction_during, "expand"), "wall": wc}

@@ -65,7 +65,7 @@ from vcc.analysis.robertson import classify_arrays, plot_chart_points
 from vcc.chamber import estimate as chamber_estimate
 from vcc.chamber.job import SECTIONS, Job, check_file_name, dumps_job, job_from_dict
 from vcc.chamber.preflight import job_digest, same_job
-from vcc.chamber.prepare import AFTER_CONSOLIDATION_KEYS, check_specimen
+from vcc.chamber.prepare import AFTER_CONSOLIDATION_KEYS, check_specimen, job_keys
 from vcc.chamber.results import read_case_row
 from vcc.chamber.run import run_job
 from vcc.io import csvmeta
@@ -414,27 +414,15 @@ def case_status(out_dir, case: Case, summary_dir=None) -> str:
 def specimen_lender(study: Study, case: Case) -> Case | None:
     """The first earlier BC1 case of the study whose job makes the specimen ``case`` would make (they differ only
     in what acts after consolidation: vcc.chamber.prepare.AFTER_CONSOLIDATION_KEYS), or None."""
-    job = _flat_job(case.job)
+    job = job_keys(case.job)
     for other in study.cases:
         if other.name == case.name:
             return None
         if other.job.boundary.bc == "BC1":
-            theirs = _flat_job(other.job)
+            theirs = job_keys(other.job)
             if all(job.get(k) == theirs.get(k) for k in set(job) | set(theirs) if k not in AFTER_CONSOLIDATION_KEYS):
                 return other
     return None
-
-
-def _flat_job(job: Job) -> dict:
-    out, todo = {}, [("", job.to_dict())]
-    while todo:
-        prefix, d = todo.pop()
-        for k, v in d.items():
-            if isinstance(v, dict):
-                todo.append((f"{prefix}{k}.", v))
-            else:
-                out[f"{prefix}{k}"] = v
-    return out
 
 
 def specimen_donor(study: Study, out_dir, case: Case):
